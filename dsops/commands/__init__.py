@@ -1,0 +1,1 @@
+"""One module per `dsops` sub-command; see dsops/cli.py for the contract."""
