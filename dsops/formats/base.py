@@ -1,0 +1,126 @@
+"""What every format reader hands to ingest: entries (one image, its annotation file, raw boxes) and findings.
+
+Readers parse annotation files only; ingest checks the images, converts raw boxes to core Boxes, applies the class
+map and decides what is quarantined. A reader never raises on a single bad file: it files a finding (the policy in
+``dsops.ingest.codes`` gives it a severity) and goes on.
+"""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Iterator
+
+# Images dsops decodes (cv2) and the RK3588 deploy side reads; anything else is filed as unsupported.
+IMAGE_EXTS = (".jpg", ".jpeg", ".png", ".bmp")
+# Files that are images but not ones we accept; they are counted and quarantined, never ignored.
+OTHER_IMAGE_EXTS = (".gif", ".tif", ".tiff", ".webp", ".heic", ".heif", ".jp2", ".ppm", ".pgm", ".avif")
+
+
+@dataclass
+class RawBox:
+    """A box as the annotation file states it, before any check.
+
+    ``normalized``: x1..y2 are fractions of the image side (YOLO); else pixels. ``drop`` is a finding code when the
+    reader already knows the box is unusable (a malformed line): it is counted as seen and dropped.
+    """
+
+    label: str | None
+    x1: float = 0.0
+    y1: float = 0.0
+    x2: float = 0.0
+    y2: float = 0.0
+    normalized: bool = False
+    difficult: bool = False
+    truncated: bool = False
+    line: int | None = None
+    element: str | None = None
+    drop: str | None = None
+
+
+@dataclass
+class Entry:
+    """One image of a source. ``image``/``annotation`` are POSIX paths relative to the source root."""
+
+    image: str | None                       # None: an annotation whose image was not found
+    annotation: str | None = None           # None: background image (no annotation file)
+    boxes: list[RawBox] = field(default_factory=list)
+    declared_size: tuple[int, int] | None = None   # (width, height) the annotation claims (VOC <size>)
+    split: str | None = None                # from layouts that carry one (Ultralytics data.yaml)
+
+
+@dataclass
+class Layout:
+    """Where one source's files are. All paths absolute; ``root`` is what sample paths are relative to."""
+
+    root: Path
+    annotations: Path                 # folder of annotation files, or one file (data.yaml, a list file, a JSON)
+    images: Path                      # folder the images are looked up in
+    classes_file: Path | None = None
+    labels: Path | None = None        # darknet: folder of the YOLO txt files
+
+    def rel(self, path: Path | str) -> str:
+        return Path(os.path.relpath(path, self.root)).as_posix()
+
+
+Report = Callable[..., None]
+"""``report(code, file, message, *, line=None, element=None, image=None, fix=None)``: file a finding."""
+
+
+def is_image_name(name: str) -> bool:
+    return name.lower().endswith(IMAGE_EXTS)
+
+
+def is_other_image_name(name: str) -> bool:
+    return name.lower().endswith(OTHER_IMAGE_EXTS)
+
+
+def list_images(folder: Path, *, recursive: bool = False) -> list[Path]:
+    """Image files (accepted and unsupported kinds) in ``folder``, sorted by name; hidden files skipped."""
+    if not folder.is_dir():
+        return []
+    it = folder.rglob("*") if recursive else folder.iterdir()
+    out = [p for p in it if not p.name.startswith(".") and (is_image_name(p.name) or is_other_image_name(p.name))
+           and (p.is_file() or p.is_symlink())]
+    return sorted(out)
+
+
+def inside(root: Path, path: Path) -> bool:
+    """True when ``path`` (symlinks resolved) lies inside ``root`` (resolved)."""
+    real_root = os.path.realpath(root)
+    real = os.path.realpath(path)
+    return real == real_root or real.startswith(real_root.rstrip(os.sep) + os.sep)
+
+
+def safe_child(folder: Path, name: str) -> Path | None:
+    """``folder / name`` when ``name`` is a plain relative path that stays inside ``folder``; else None.
+
+    Annotation files are untrusted: a name that is absolute or climbs with ``..`` is refused before any
+    file-system access, and a symlink pointing out of the folder is refused after resolving it.
+    """
+    if not name or "\x00" in name:
+        return None
+    p = Path(name.replace("\\", "/"))
+    if p.is_absolute() or name.startswith(("/", "\\")) or (len(name) > 1 and name[1] == ":") or ".." in p.parts:
+        return None
+    cand = folder / p
+    if (cand.exists() or cand.is_symlink()) and not inside(folder, cand):
+        return None
+    return cand
+
+
+def find_image_by_stem(folder: Path, stem: str) -> Path | None:
+    for ext in IMAGE_EXTS + tuple(e.upper() for e in IMAGE_EXTS):
+        cand = folder / (stem + ext)
+        if cand.exists():
+            return cand
+    return None
+
+
+def iter_files(folder: Path, suffix: str, *, exclude: tuple[str, ...] = ()) -> Iterator[Path]:
+    if folder.is_file():
+        yield folder
+        return
+    for p in sorted(folder.iterdir()):
+        if p.is_file() and p.name.lower().endswith(suffix) and p.name not in exclude and not p.name.startswith("."):
+            yield p

@@ -1,0 +1,223 @@
+"""LabelImg Pascal VOC XML: one ``<annotation>`` file per image.
+
+LabelImg 1.8.6 (libs/pascal_voc_io.py) builds the tree with ElementTree, re-serializes it with lxml's pretty
+printer and swaps every two spaces for a tab; coordinates are integers (``int()`` of the drawn corner, xmin/ymin
+clamped to >= 1) and ``truncated`` is derived from them. ``write_file`` reproduces those bytes without lxml.
+The ``path`` element is the annotator's absolute path and is never followed: the image is found by ``filename``
+inside the image folder (or by the XML's own stem).
+"""
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+from typing import Iterable, Iterator, Sequence
+
+from dsops.core.io import atomic_write_bytes
+from dsops.core.types import Box
+from dsops.formats import safexml
+from dsops.formats.base import Entry, Layout, RawBox, Report, find_image_by_stem, iter_files, list_images, safe_child
+
+NAME = "voc"
+SUFFIX = ".xml"
+
+
+# --- writing ------------------------------------------------------------------------------------------------
+def _esc(text: str) -> str:
+    if any(ord(c) < 32 and c not in "\t\n\r" for c in text):
+        raise ValueError(f"control character in XML text {text!r}: LabelImg cannot write it either")
+    return text.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
+
+
+def _el(depth: int, tag: str, text) -> str:
+    text = "" if text is None else str(text)
+    pad = "\t" * depth
+    return f"{pad}<{tag}>{_esc(text)}</{tag}>\n" if text else f"{pad}<{tag}/>\n"
+
+
+def labelimg_bndbox(box: Box) -> tuple[int, int, int, int]:
+    """LabelFile.convert_points_to_bnd_box: xmin/ymin clamped to >= 1, then every corner truncated by int()."""
+    return int(max(box.x1, 1)), int(max(box.y1, 1)), int(box.x2), int(box.y2)
+
+
+def labelimg_truncated(xyxy: tuple[int, int, int, int], width: int, height: int) -> bool:
+    """PascalVocWriter.append_objects: a box touching the bottom/right edge or at coordinate 1 is 'truncated'."""
+    xmin, ymin, xmax, ymax = xyxy
+    return ymax == int(height) or ymin == 1 or xmax == int(width) or xmin == 1
+
+
+def to_bytes(*, filename: str, width: int, height: int, boxes: Iterable[Box], classes: Sequence[str], depth: int = 3,
+             folder: str = "", path: str | None = None, verified: bool = False, database: str = "Unknown",
+             truncated: str = "labelimg") -> bytes:
+    """The XML LabelImg 1.8.6 writes for these boxes. ``truncated="box"`` keeps each Box's own flag instead of
+    LabelImg's edge rule (lossless manifest round trips of files from other tools)."""
+    out = ['<annotation verified="yes">\n' if verified else "<annotation>\n",
+           _el(1, "folder", folder), _el(1, "filename", filename)]
+    if path is not None:
+        out.append(_el(1, "path", path))
+    out += ["\t<source>\n", _el(2, "database", database), "\t</source>\n",
+            "\t<size>\n", _el(2, "width", int(width)), _el(2, "height", int(height)), _el(2, "depth", int(depth)),
+            "\t</size>\n", _el(1, "segmented", 0)]
+    for b in boxes:
+        xyxy = labelimg_bndbox(b)
+        trunc = labelimg_truncated(xyxy, width, height) if truncated == "labelimg" else b.truncated
+        out += ["\t<object>\n", _el(2, "name", classes[b.cls]), _el(2, "pose", "Unspecified"),
+                _el(2, "truncated", int(trunc)), _el(2, "difficult", int(b.difficult)), "\t\t<bndbox>\n"]
+        out += [_el(3, tag, v) for tag, v in zip(("xmin", "ymin", "xmax", "ymax"), xyxy)]
+        out += ["\t\t</bndbox>\n", "\t</object>\n"]
+    out.append("</annotation>\n")
+    return "".join(out).encode("utf-8")
+
+
+def write_file(xml_path: str | os.PathLike, **kwargs) -> None:
+    """Write one LabelImg VOC file atomically; keyword arguments as ``to_bytes``."""
+    atomic_write_bytes(xml_path, to_bytes(**kwargs))
+
+
+# --- reading ------------------------------------------------------------------------------------------------
+def detect(path: Path) -> bool:
+    if path.is_file():
+        return path.suffix.lower() == SUFFIX and _looks_voc(path)
+    if not path.is_dir():
+        return False
+    first = next(iter_files(path, SUFFIX), None)
+    return first is not None and _looks_voc(first)
+
+
+def _looks_voc(path: Path) -> bool:
+    with open(path, "rb") as f:
+        return b"<annotation" in f.read(4096)
+
+
+def _number(text: str | None) -> float | None:
+    try:
+        v = float(text)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        return None
+    return v
+
+
+def _flag(node: safexml.Node, tag: str, rel: str, image: str | None, report: Report) -> bool:
+    n = node.find(tag)
+    if n is None or n.text is None:
+        return False
+    if n.text in ("0", "1"):
+        return n.text == "1"
+    report("voc-bad-flag", rel, f"<{tag}> is {n.text!r}, expected 0 or 1; read as 0", line=n.line,
+           element=tag, image=image)
+    return False
+
+
+def read_file(xml_path: Path, rel: str, report: Report, image: str | None = None):
+    """Parse one file -> (filename, (w, h) or None, [RawBox]) or None when the file cannot be used at all."""
+    try:
+        data = xml_path.read_bytes()
+        root = safexml.parse(data)
+    except safexml.XMLForbidden as e:
+        report("xml-dtd-forbidden", rel, f"the file declares {e.what}; it is refused and never expanded",
+               line=e.line, image=image)
+        return None
+    except safexml.XMLMalformed as e:
+        report("xml-malformed", rel, f"not well-formed XML: {e.message}", line=e.line, image=image)
+        return None
+    if root.tag != "annotation":
+        report("xml-malformed", rel, f"root element is <{root.tag}>, expected <annotation>", line=root.line,
+               image=image)
+        return None
+    filename = root.findtext("filename")
+    size = None
+    size_node = root.find("size")
+    if size_node is not None:
+        w, h = _number(size_node.findtext("width")), _number(size_node.findtext("height"))
+        if w is not None and h is not None and w.is_integer() and h.is_integer():
+            size = (int(w), int(h))
+        else:
+            report("voc-bad-size", rel, f"<size> is not two integers (width={size_node.findtext('width')!r}, "
+                   f"height={size_node.findtext('height')!r}); ignored", line=size_node.line, element="size",
+                   image=image)
+    boxes = []
+    for i, obj in enumerate(root.findall("object")):
+        el = f"object[{i}]"
+        name = obj.findtext("name")
+        bnd = obj.find("bndbox")
+        rb = RawBox(label=name, line=obj.line, element=el)
+        if name is None or bnd is None:
+            rb.drop = "annotation-malformed"
+            report("annotation-malformed", rel, f"{el} has no {'<name>' if name is None else '<bndbox>'}",
+                   line=obj.line, element=el, image=image)
+            boxes.append(rb)
+            continue
+        vals = [_number(bnd.findtext(t)) for t in ("xmin", "ymin", "xmax", "ymax")]
+        if any(v is None for v in vals):
+            rb.drop = "annotation-malformed"
+            texts = {t: bnd.findtext(t) for t in ("xmin", "ymin", "xmax", "ymax")}
+            report("annotation-malformed", rel, f"{el}/bndbox has a missing or non-numeric coordinate: {texts}",
+                   line=bnd.line, element=f"{el}/bndbox", image=image)
+        elif not all(math.isfinite(v) for v in vals):
+            rb.drop = "annotation-not-finite"
+            report("annotation-not-finite", rel, f"{el}/bndbox has NaN or infinite coordinates: {vals}",
+                   line=bnd.line, element=f"{el}/bndbox", image=image)
+        else:
+            rb.x1, rb.y1, rb.x2, rb.y2 = vals  # LabelImg integers are continuous coordinates as they stand
+        rb.difficult = _flag(obj, "difficult", rel, image, report)
+        rb.truncated = _flag(obj, "truncated", rel, image, report)
+        boxes.append(rb)
+    return filename, size, boxes
+
+
+def read(layout: Layout, report: Report) -> Iterator[Entry]:
+    claimed: set[str] = set()
+    for xml_path in iter_files(layout.annotations, SUFFIX):
+        rel = layout.rel(xml_path)
+        by_stem = find_image_by_stem(layout.images, xml_path.stem)
+        parsed = read_file(xml_path, rel, report, image=layout.rel(by_stem) if by_stem else None)
+        if parsed is None:
+            if by_stem is not None:
+                claimed.add(layout.rel(by_stem))
+                yield Entry(layout.rel(by_stem), rel)
+            else:
+                yield Entry(None, rel)
+            continue
+        filename, size, boxes = parsed
+        img = None
+        if filename:
+            img = safe_child(layout.images, filename)
+            if img is None:
+                report("path-escapes-root", rel, f"<filename> {filename!r} points outside the image folder "
+                       f"{layout.rel(layout.images)!r}; it is not followed")
+            elif not img.exists():
+                img = None
+        if img is None:
+            img = by_stem  # LabelImg names the XML after the image; <filename> can be stale after a rename
+        if img is None:
+            yield Entry(None, rel, boxes, size)
+            continue
+        image = layout.rel(img)
+        claimed.add(image)
+        yield Entry(image, rel, boxes, size)
+    for img in list_images(layout.images):
+        if layout.rel(img) not in claimed:
+            yield Entry(layout.rel(img))
+
+
+# --- dataset writer -----------------------------------------------------------------------------------------
+def write(manifest, out_dir: str | os.PathLike, *, samples=None, images: str = "copy") -> dict:
+    """Write images/ and Annotations/ as LabelImg would (one XML per image, ``path`` = the written image)."""
+    from dsops.formats.export import image_depth, output_names, place_image
+
+    out = Path(out_dir)
+    n_img = n_box = 0
+    samples = list(samples if samples is not None else manifest.samples)
+    names = output_names(samples)
+    for s in samples:
+        rel = names[s.key]
+        dst = out / "images" / rel
+        place_image(manifest.image_path(s), dst, images)
+        if s.annotation is not None or s.boxes:
+            write_file(out / "Annotations" / Path(rel).with_suffix(SUFFIX), filename=dst.name, width=s.width,
+                       height=s.height, depth=image_depth(dst), boxes=s.boxes, classes=manifest.classes,
+                       folder=dst.parent.name, path=str(dst.resolve()), truncated="box")
+        n_img += 1
+        n_box += len(s.boxes)
+    return {"images": n_img, "boxes": n_box, "out": str(out)}
+

@@ -1,0 +1,14 @@
+<annotation>
+	<folder>images</folder>
+	<filename>empty.jpg</filename>
+	<path>/home/annotator/data/images/empty.jpg</path>
+	<source>
+		<database>Unknown</database>
+	</source>
+	<size>
+		<width>390</width>
+		<height>280</height>
+		<depth>3</depth>
+	</size>
+	<segmented>0</segmented>
+</annotation>
