@@ -36,6 +36,11 @@ def load_yaml(path: str | os.PathLike):
                          file=str(path), line=(mark.line + 1) if mark else None) from None
 
 
+def yaml_line(path: str | os.PathLike, key_path: list) -> int | None:
+    """Best-effort 1-based line of a key path (e.g. ["stages", "ingest", "inputs"]) in a YAML file."""
+    return _yaml_line(Path(path), list(key_path))
+
+
 def _yaml_line(path: Path, key_path: list) -> int | None:
     """Best-effort line of a key path in a YAML file, from the composed node tree."""
     import yaml
@@ -60,8 +65,12 @@ def _yaml_line(path: Path, key_path: list) -> int | None:
     return line
 
 
-def validate(obj, schema_name: str, *, file: str | os.PathLike | None = None) -> None:
-    """Raise UsageError for the first (most specific) schema violation, naming the key path and what is allowed."""
+def validate(obj, schema_name: str, *, file: str | os.PathLike | None = None, prefix: tuple = ()) -> None:
+    """Raise UsageError for the first (most specific) schema violation, naming the key path and what is allowed.
+
+    ``prefix`` is where ``obj`` sits inside ``file`` (e.g. ``("stages", "split", "params")``), so a part of a
+    larger document is reported with its full key path and line.
+    """
     import jsonschema
 
     schema = load_schema(schema_name)
@@ -70,7 +79,7 @@ def validate(obj, schema_name: str, *, file: str | os.PathLike | None = None) ->
     if not errors:
         return
     err = jsonschema.exceptions.best_match(errors)
-    key_path = list(err.absolute_path)
+    key_path = list(prefix) + list(err.absolute_path)
     dotted = ".".join(str(p) for p in key_path) or "(top level)"
     fix = _suggest(err)
     line = _yaml_line(Path(file), key_path) if file and str(file).endswith((".yaml", ".yml")) else None

@@ -1,0 +1,26 @@
+"""What a stage may ask of the runner while it runs (pass ``context`` in its run signature to get one)."""
+from __future__ import annotations
+
+import logging
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Iterable, Iterator, TypeVar
+
+T = TypeVar("T")
+
+
+@dataclass(frozen=True)
+class StageContext:
+    stage: str                                   # the stage's name in the pipeline
+    workdir: Path
+    final_outputs: dict[str, Path]               # where each output lands after a successful run
+    show_progress: bool = True
+    log: logging.Logger = field(default_factory=lambda: logging.getLogger("dsops.stage"))
+
+    def progress(self, iterable: Iterable[T], total: int | None = None, desc: str = "") -> Iterator[T]:
+        """A progress bar on stderr (off when stderr is no terminal or output is --json)."""
+        from tqdm import tqdm
+
+        return iter(tqdm(iterable, total=total, desc=f"{self.stage}: {desc}" if desc else self.stage,
+                         disable=not self.show_progress, file=sys.stderr, leave=False, dynamic_ncols=True))

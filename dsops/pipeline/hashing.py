@@ -1,0 +1,120 @@
+"""Content hashes of stage inputs/outputs and of stage code, the facts the lock file compares.
+
+A file hashes to its sha256; a dsops manifest to its content version (so rewriting it with new provenance but the
+same samples changes nothing downstream); a folder to the hash of its files' relative paths, sizes and hashes.
+File hashes are cached by (size, mtime, inode), like DVC's state database, so an unchanged image folder costs one
+stat per file.
+"""
+from __future__ import annotations
+
+import hashlib
+import importlib.metadata
+import importlib.util
+import json
+import os
+from pathlib import Path
+
+from dsops.core.io import atomic_write_json, sha256_file, sha256_json
+
+CACHE_VERSION = 1
+
+
+class HashCache:
+    """sha256 of files keyed by absolute path and (size, mtime_ns, inode); persisted as one JSON file."""
+
+    def __init__(self, path: Path | None = None):
+        self.path = path
+        self.entries: dict[str, list] = {}
+        if path is not None and path.is_file():
+            try:
+                doc = json.loads(path.read_text(encoding="utf-8"))
+            except (json.JSONDecodeError, UnicodeDecodeError):
+                doc = {}  # a damaged cache only costs re-hashing
+            if doc.get("version") == CACHE_VERSION:
+                self.entries = doc.get("files", {})
+
+    def file_hash(self, path: Path, *, kind: str = "file") -> str:
+        st = path.stat()
+        stamp = [st.st_size, st.st_mtime_ns, st.st_ino, kind]
+        key = str(path.resolve())
+        hit = self.entries.get(key)
+        if hit is not None and hit[:4] == stamp:
+            return hit[4]
+        digest = _manifest_version(path) if kind == "manifest" else sha256_file(path)
+        self.entries[key] = stamp + [digest]
+        return digest
+
+    def save(self) -> None:
+        if self.path is None:
+            return
+        alive = {k: v for k, v in self.entries.items() if os.path.exists(k)}
+        atomic_write_json(self.path, {"version": CACHE_VERSION, "files": alive}, indent=None)
+
+
+def is_manifest(path: Path) -> bool:
+    if path.suffix != ".jsonl" or not path.is_file():
+        return False
+    with open(path, encoding="utf-8", errors="replace") as f:
+        first = f.readline()
+    try:
+        return json.loads(first).get("kind") == "dsops.manifest"
+    except (json.JSONDecodeError, AttributeError):
+        return False
+
+
+def _manifest_version(path: Path) -> str:
+    from dsops.core.manifest import Manifest
+
+    # Recomputed from the records, not read from the header, so a hand edit is noticed.
+    return Manifest.read(path, verify=False).content_hash()
+
+
+def path_hash(path: Path, cache: HashCache) -> dict:
+    """{"type": "file"|"manifest"|"dir", "hash": ..., ["files": n, "bytes": n]} of an existing path."""
+    if path.is_dir():
+        rows = []
+        total = 0
+        for root, dirs, files in os.walk(path):
+            dirs.sort()
+            for name in sorted(files):
+                f = Path(root) / name
+                size = f.stat().st_size
+                total += size
+                rows.append([f.relative_to(path).as_posix(), size, cache.file_hash(f)])
+        return {"type": "dir", "hash": sha256_json(rows), "files": len(rows), "bytes": total}
+    if is_manifest(path):
+        return {"type": "manifest", "hash": cache.file_hash(path, kind="manifest")}
+    return {"type": "file", "hash": cache.file_hash(path)}
+
+
+def code_versions(modules: tuple[str, ...]) -> dict[str, str]:
+    """Per entry of a stage's CODE: a dsops module/package hashes its .py sources; anything else is an installed
+    distribution and contributes its version (hashing site-packages would be slow and say no more)."""
+    return {name: _source_hash(name) if name == "dsops" or name.startswith("dsops.") else _dist_version(name)
+            for name in modules}
+
+
+def _source_hash(name: str) -> str:
+    spec = importlib.util.find_spec(name)
+    if spec is None:
+        raise ModuleNotFoundError(name)
+    if spec.submodule_search_locations:
+        files = sorted(p for loc in spec.submodule_search_locations for p in Path(loc).rglob("*.py")
+                       if "__pycache__" not in p.parts)
+        base = Path(next(iter(spec.submodule_search_locations)))
+    else:
+        files = [Path(spec.origin)]
+        base = Path(spec.origin).parent
+    h = hashlib.sha256()
+    for f in files:
+        h.update(f.relative_to(base).as_posix().encode() + b"\0" + f.read_bytes() + b"\0")
+    return h.hexdigest()
+
+
+def _dist_version(name: str) -> str:
+    top = name.split(".")[0]
+    dist = importlib.metadata.packages_distributions().get(top, [top])[0]  # e.g. cv2 -> opencv-python-headless
+    try:
+        return f"{dist} {importlib.metadata.version(dist)}"
+    except importlib.metadata.PackageNotFoundError:
+        return "not installed"

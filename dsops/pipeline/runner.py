@@ -1,0 +1,293 @@
+"""Run a loaded pipeline: skip unchanged stages, run the rest in staging, move outputs into place, lock.
+
+The semantics of ``dvc repro``: a stage runs when its params, code, inputs or outputs differ from its lock entry
+(or it is forced); its outputs are written to WORKDIR/.staging/<stage>/ and moved over the old ones only when
+``run`` returned and wrote all of them; the lock entry is written atomically right after. A failing stage stops
+the run, leaves no partial output and keeps every earlier output and lock entry.
+"""
+from __future__ import annotations
+
+import contextlib
+import copy
+import datetime as dt
+import difflib
+import errno
+import json
+import logging
+import os
+import shutil
+import time
+import traceback
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from dsops import __version__
+from dsops.core.errors import DataError, DsopsError, UsageError
+from dsops.pipeline.context import StageContext
+from dsops.pipeline.hashing import HashCache
+from dsops.pipeline.lock import read_lock, write_lock
+from dsops.pipeline.plan import artifact, reasons_to_run, static_fingerprint
+from dsops.pipeline.spec import Pipeline, Stage
+
+log = logging.getLogger("dsops.pipeline")
+
+# Stage statuses in results and `dsops run --json`.
+RAN, SKIPPED, FAILED, WOULD_RUN, WOULD_SKIP, NOT_REACHED, EXCLUDED = (
+    "ran", "skipped", "failed", "would-run", "would-skip", "not-reached", "excluded")
+
+
+@dataclass
+class StageResult:
+    name: str
+    kind: str
+    status: str
+    reasons: list[str] = field(default_factory=list)
+    duration_s: float | None = None
+    summary: dict | None = None
+    error: str | None = None
+
+    def to_dict(self) -> dict:
+        return {k: v for k, v in self.__dict__.items() if v is not None}
+
+
+@dataclass
+class RunResult:
+    pipeline: Path
+    workdir: Path
+    lock: Path
+    log: Path | None
+    dry_run: bool
+    stages: list[StageResult] = field(default_factory=list)
+    duration_s: float = 0.0
+
+    @property
+    def ok(self) -> bool:
+        return not any(s.status == FAILED for s in self.stages)
+
+    @property
+    def status(self) -> str:
+        return "failed" if not self.ok else "dry-run" if self.dry_run else "ok"
+
+    def to_dict(self) -> dict:
+        return {"kind": "dsops.run", "status": self.status, "pipeline": str(self.pipeline),
+                "workdir": str(self.workdir), "lock": str(self.lock), "log": str(self.log) if self.log else None,
+                "duration_s": round(self.duration_s, 3), "stages": [s.to_dict() for s in self.stages]}
+
+
+class StageFailed(DsopsError):
+    exit_code = 1
+
+
+def run_pipeline(pipeline: Pipeline, *, force: tuple[str, ...] = (), until: str | None = None,
+                 dry_run: bool = False, show_progress: bool = False) -> RunResult:
+    for name in (*force, *([until] if until else [])):
+        if name not in pipeline.stages:
+            near = difflib.get_close_matches(name, pipeline.stages, n=1)
+            raise UsageError(f"no stage {name!r} in the pipeline", file=str(pipeline.file),
+                             fix=(f"did you mean {near[0]!r}? " if near else "") + f"stages: {', '.join(pipeline.stages)}")
+    selected = set(pipeline.with_upstream(until) if until else pipeline.stages)
+    t0 = time.perf_counter()
+    result = RunResult(pipeline.file, pipeline.workdir, pipeline.lock_path, None, dry_run)
+    lock = read_lock(pipeline.lock_path, pipeline.name, pipeline.file)
+    with contextlib.ExitStack() as stack:
+        if not dry_run:
+            stack.enter_context(_workdir_guard(pipeline.workdir))
+            result.log = stack.enter_context(_run_log(pipeline.log_dir))
+        cache = HashCache(None if dry_run else pipeline.hash_cache_path)
+        log.info("pipeline %s (%s), workdir %s", pipeline.name, pipeline.file, pipeline.workdir)
+        pending: set[str] = set()   # stages that ran or would run in this invocation
+        failed = False
+        for stage in pipeline.stages.values():
+            if failed:
+                result.stages.append(StageResult(stage.name, stage.kind.kind, NOT_REACHED))
+                continue
+            if stage.name not in selected:
+                result.stages.append(StageResult(stage.name, stage.kind.kind, EXCLUDED, ["after --until " + until]))
+                continue
+            res = _visit(pipeline, stage, lock, cache, force, dry_run, pending, show_progress)
+            result.stages.append(res)
+            failed = res.status == FAILED
+        if not dry_run:
+            cache.save()
+    result.duration_s = time.perf_counter() - t0
+    log.info("run %s in %.1f s", result.status, result.duration_s)
+    return result
+
+
+def _visit(pipeline: Pipeline, stage: Stage, lock: dict, cache: HashCache, force, dry_run: bool,
+           pending: set[str], show_progress: bool) -> StageResult:
+    fp = static_fingerprint(stage)
+    waiting = [u for u in stage.upstream if u in pending and dry_run]
+    try:
+        inputs = None if waiting else {k: _input_artifact(pipeline, stage, k, cache) for k in stage.inputs}
+    except DataError as e:
+        log.error("%s: failed: %s", stage.name, e)
+        return StageResult(stage.name, stage.kind.kind, FAILED, ["inputs missing"], error=str(e))
+    reasons = (["forced (--force)"] if stage.name in force else []) + \
+        [f"upstream {u} would run" for u in waiting] + \
+        reasons_to_run(stage, lock["stages"].get(stage.name), fp, inputs, pipeline.workdir, cache)
+    if not reasons:
+        log.info("%s: skip: unchanged", stage.name)
+        return StageResult(stage.name, stage.kind.kind, WOULD_SKIP if dry_run else SKIPPED, ["unchanged"])
+    pending.add(stage.name)
+    if dry_run:
+        log.info("%s: would run: %s", stage.name, "; ".join(reasons))
+        return StageResult(stage.name, stage.kind.kind, WOULD_RUN, reasons)
+    log.info("%s: run: %s", stage.name, "; ".join(reasons))
+    try:
+        entry = _execute(pipeline, stage, fp, inputs, cache, show_progress)
+    except Exception as e:  # recorded and re-raised as the run's result: the run stops here
+        expected = isinstance(e, DsopsError)
+        log.error("%s: failed: %s", stage.name, e, exc_info=not expected)
+        text = str(e) if expected else "".join(traceback.format_exception(e)).rstrip()
+        return StageResult(stage.name, stage.kind.kind, FAILED, reasons, error=text)
+    lock["stages"][stage.name] = entry
+    write_lock(pipeline.lock_path, lock, list(pipeline.stages))
+    log.info("%s: done in %.1f s: %s", stage.name, entry["duration_s"], _short_summary(entry["summary"]))
+    return StageResult(stage.name, stage.kind.kind, RAN, reasons, entry["duration_s"], entry["summary"])
+
+
+def _input_artifact(pipeline: Pipeline, stage: Stage, name: str, cache: HashCache) -> dict:
+    inp = stage.inputs[name]
+    if not inp.path.exists():
+        how = f"output {inp.producer[0]}.{inp.producer[1]} was never written" if inp.producer else "it does not exist"
+        raise DataError(f"stages.{stage.name}.inputs.{name}: {inp.path}: {how}", file=str(pipeline.file),
+                        fix=f"run the stage {inp.producer[0]} first" if inp.producer else "check the path")
+    return artifact(inp.path, pipeline.workdir, cache)
+
+
+def _execute(pipeline: Pipeline, stage: Stage, fp: dict, inputs: dict, cache: HashCache, show_progress: bool) -> dict:
+    staging = pipeline.staging_dir / stage.name
+    _remove(staging)  # leftovers of a run that was killed
+    staged = {k: staging / "new" / k / final.name for k, final in stage.outputs.items()}
+    for p in staged.values():
+        p.parent.mkdir(parents=True, exist_ok=True)
+    started = _now()
+    t0 = time.perf_counter()
+    try:
+        kwargs = {}
+        if stage.kind.wants_context:
+            kwargs["context"] = StageContext(stage.name, pipeline.workdir, dict(stage.outputs), show_progress,
+                                             logging.getLogger(f"dsops.stage.{stage.name}"))
+        summary = stage.kind.run(copy.deepcopy(stage.params), {k: i.path for k, i in stage.inputs.items()},
+                                 dict(staged), **kwargs)
+        summary = _check_summary(stage, summary)
+        missing = [k for k, p in staged.items() if not p.exists()]
+        if missing:
+            raise DataError(f"stage {stage.name!r} returned without writing output(s) {', '.join(missing)}",
+                            file=stage.kind.module.__file__, fix="write every declared output, or raise an error")
+        _move_into_place(staged, stage.outputs, staging / "old")
+    finally:
+        _remove(staging)
+        with contextlib.suppress(OSError):
+            pipeline.staging_dir.rmdir()  # only when empty
+    duration = time.perf_counter() - t0
+    outputs = {k: artifact(p, pipeline.workdir, cache) for k, p in stage.outputs.items()}
+    return {**fp, "inputs": inputs, "outputs": outputs, "started": started, "finished": _now(),
+            "duration_s": round(duration, 3), "dsops_version": __version__, "summary": summary}
+
+
+def _check_summary(stage: Stage, summary) -> dict:
+    if summary is None:
+        return {}
+    if not isinstance(summary, dict):
+        raise DsopsError(f"stage {stage.name!r} returned {type(summary).__name__}, not a dict summary",
+                         file=stage.kind.module.__file__)
+    try:
+        return json.loads(json.dumps(summary))
+    except (TypeError, ValueError) as e:
+        raise DsopsError(f"stage {stage.name!r} returned a summary that is not JSON: {e}",
+                         file=stage.kind.module.__file__, fix="return plain numbers, strings, lists and dicts") from None
+
+
+def _move_into_place(staged: dict[str, Path], final: dict[str, Path], trash: Path) -> None:
+    """Old outputs go to ``trash`` first, so a file can replace a folder and vice versa."""
+    trash.mkdir(parents=True, exist_ok=True)
+    for k, src in staged.items():
+        dst = final[k]
+        dst.parent.mkdir(parents=True, exist_ok=True)
+        if dst.exists() or dst.is_symlink():
+            _rename(dst, trash / k)
+        _rename(src, dst)
+
+
+def _rename(src: Path, dst: Path) -> None:
+    try:
+        os.replace(src, dst)
+    except OSError as e:
+        if e.errno != errno.EXDEV:
+            raise
+        shutil.move(str(src), str(dst))  # the output lives on another filesystem than the workdir
+
+
+def _remove(path: Path) -> None:
+    if path.is_dir() and not path.is_symlink():
+        shutil.rmtree(path)
+    elif path.exists() or path.is_symlink():
+        path.unlink()
+
+
+def _now() -> str:
+    return dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds")
+
+
+def _short_summary(summary: dict, width: int = 160) -> str:
+    text = ", ".join(f"{k}={json.dumps(v)}" for k, v in summary.items() if not isinstance(v, (dict, list)))
+    return (text[: width - 3] + "...") if len(text) > width else text or "(no summary)"
+
+
+@contextlib.contextmanager
+def _run_log(log_dir: Path):
+    """A log file per run with everything logged under "dsops" (runner and stage libraries)."""
+    log_dir.mkdir(parents=True, exist_ok=True)
+    stamp = dt.datetime.now(dt.timezone.utc).strftime("%Y%m%dT%H%M%S")
+    path = log_dir / f"run-{stamp}.log"
+    n = 1
+    while path.exists():
+        n += 1
+        path = log_dir / f"run-{stamp}-{n}.log"
+    handler = logging.FileHandler(path, encoding="utf-8")
+    handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(name)s: %(message)s"))
+    handler.setLevel(logging.DEBUG)
+    root = logging.getLogger("dsops")
+    old_level = root.level
+    root.addHandler(handler)
+    root.setLevel(logging.DEBUG)
+    try:
+        yield path
+    finally:
+        root.removeHandler(handler)
+        root.setLevel(old_level)
+        handler.close()
+
+
+@contextlib.contextmanager
+def _workdir_guard(workdir: Path):
+    """One `dsops run` per workdir at a time: two would move outputs under each other."""
+    workdir.mkdir(parents=True, exist_ok=True)
+    marker = workdir / ".running"
+    try:
+        fd = os.open(marker, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+    except FileExistsError:
+        pid = marker.read_text().strip() or "?"
+        if pid.isdigit() and _alive(int(pid)):
+            raise UsageError(f"another dsops run (pid {pid}) is using this workdir", file=str(workdir),
+                             fix="wait for it to finish, or pass another --workdir") from None
+        marker.unlink()  # left by a run that was killed
+        fd = os.open(marker, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+    with os.fdopen(fd, "w") as f:
+        f.write(str(os.getpid()))
+    try:
+        yield
+    finally:
+        marker.unlink(missing_ok=True)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True

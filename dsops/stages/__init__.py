@@ -1,0 +1,39 @@
+"""Pipeline stages: one module per stage kind, run by `dsops run` (see dsops/pipeline/).
+
+The stage contract. ``dsops/stages/<kind>.py`` defines::
+
+    KIND = "split"                         # must equal the module name
+    INPUTS = ("manifest",)                 # required input names; the pipeline binds each to a path or NAME.OUTPUT
+    OUTPUTS = ("manifest", "report")       # output names; the pipeline may give each a path (file or folder)
+    PARAMS_SCHEMA = "stage-split"          # schemas/stage-split.schema.json validates ``params`` (or None: no params)
+    CODE = ("dsops.split",)                # modules/packages whose source is hashed as the stage's code version
+    def run(params: dict, inputs: dict[str, Path], outputs: dict[str, Path]) -> dict:  # JSON-able summary
+
+Optional, all compatible with the above:
+
+    OPTIONAL_INPUTS = ("weights",)         # inputs that may be left unbound (absent from ``inputs`` then)
+    EXTRA_INPUTS = True                    # accept any further named inputs (ingest: one per source folder)
+    OUTPUTS = {"manifest": "manifest.jsonl", "report": "report.json"}
+                                           # a dict gives each output a default file name; an output the pipeline
+                                           # does not place goes to WORKDIR/<stage name>/<default name>
+    DESCRIPTION = "one line for `dsops stages`"
+    def run(params, inputs, outputs, *, context): ...
+                                           # ``context`` (dsops.pipeline.context.StageContext) gives the stage
+                                           # name, a logger, ``progress(iterable, total=, desc=)`` bars and
+                                           # ``final_outputs`` (where each output will sit after the move; use it
+                                           # for paths recorded *inside* outputs, e.g. a manifest's source root)
+
+How the runner treats a stage:
+- It checks the module (kind, names, schema, CODE) and binds the YAML to it when the pipeline is loaded, before
+  anything runs; an unknown kind, input or output is an error listing what exists, with did-you-mean.
+- ``params`` arrive validated against PARAMS_SCHEMA, exactly as written (the stage applies its own defaults).
+- ``inputs`` are final, existing paths. ``outputs`` are fresh paths in a staging folder (WORKDIR/.staging/<stage>/):
+  nothing exists there yet, a folder output is created by the stage. Every output must exist when ``run`` returns;
+  the runner then moves them over the old ones. If ``run`` raises, nothing moves: earlier outputs stay.
+- Raise dsops.core.errors.DataError (bad data) or UsageError (bad params) with file, line, what and fix; the run
+  stops with that message. Other exceptions are bugs and stop the run with their traceback.
+- The stage reruns when its params, code version (source of the stage module and of CODE; for a non-dsops entry
+  such as "albumentations", its installed version), inputs (content hash; a manifest by its content version) or
+  outputs (missing, or changed since they were written) differ from the lock file.
+- The summary dict goes into the lock file, the run log and `dsops run --json`; keep it small (counts, metrics).
+"""
