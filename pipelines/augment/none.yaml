@@ -1,0 +1,3 @@
+# No augmentation (letterbox and mosaic only): for ablations and determinism checks.
+version: 1
+transforms: []
