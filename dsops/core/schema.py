@@ -20,6 +20,20 @@ def load_schema(name: str) -> dict:
         return json.load(f)
 
 
+@lru_cache(maxsize=None)
+def _registry():
+    """Every schema in schemas/ by its $id, so one schema can $ref another ("class-map.schema.json")."""
+    from referencing import Registry, Resource
+    from referencing.jsonschema import DRAFT202012
+
+    resources = []
+    for p in sorted(SCHEMA_DIR.glob("*.schema.json")):
+        doc = json.loads(p.read_text(encoding="utf-8"))
+        if "$id" in doc:
+            resources.append((doc["$id"], Resource.from_contents(doc, default_specification=DRAFT202012)))
+    return Registry().with_resources(resources)
+
+
 def load_yaml(path: str | os.PathLike):
     import yaml
 
@@ -74,7 +88,7 @@ def validate(obj, schema_name: str, *, file: str | os.PathLike | None = None, pr
     import jsonschema
 
     schema = load_schema(schema_name)
-    validator = jsonschema.Draft202012Validator(schema)
+    validator = jsonschema.Draft202012Validator(schema, registry=_registry())
     errors = sorted(validator.iter_errors(obj), key=lambda e: (len(list(e.absolute_path)), e.path and str(e.path)))
     if not errors:
         return
@@ -82,9 +96,21 @@ def validate(obj, schema_name: str, *, file: str | os.PathLike | None = None, pr
     key_path = list(prefix) + list(err.absolute_path)
     dotted = ".".join(str(p) for p in key_path) or "(top level)"
     fix = _suggest(err)
-    line = _yaml_line(Path(file), key_path) if file and str(file).endswith((".yaml", ".yml")) else None
+    line = _yaml_line(Path(file), key_path + _offending_key(err)) if file and str(file).endswith((".yaml", ".yml")) \
+        else None
     raise UsageError(f"{dotted}: {err.message}", file=str(file) if file else f"<{schema_name}>", line=line,
                      fix=fix or f"see schemas/{schema_name}.schema.json")
+
+
+def _offending_key(err) -> list:
+    """For errors about a key itself (unknown key, bad key name), the key, so the line points at it."""
+    if err.validator == "additionalProperties" and isinstance(err.instance, dict):
+        allowed = err.schema.get("properties", {})
+        extra = [k for k in err.instance if k not in allowed]
+        return extra[:1]
+    if "propertyNames" in err.schema_path and isinstance(err.instance, str):
+        return [err.instance]
+    return []
 
 
 def _suggest(err) -> str | None:
