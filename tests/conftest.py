@@ -20,3 +20,18 @@ def dronenet() -> Path:
     if not (DRONENET / "images").is_dir():
         pytest.skip(f"DroneNet not found at {DRONENET} (set DSOPS_DRONENET to its folder)")
     return DRONENET
+
+
+@pytest.fixture(scope="session")
+def synth_dataset(tmp_path_factory) -> Path:
+    """A small synthetic dataset (24 images, 320x240, all four classes, VOC + YOLO + truth.json); seed 0.
+
+    Layout: images/*.jpg, annotations/*.xml (LabelImg VOC), labels/*.txt + labels/classes.txt (LabelImg YOLO),
+    truth.json (exact boxes, distances, widths). Three of the images (6, 7, 22) have no drone."""
+    from dsops.synth import SynthConfig, render_dataset
+
+    out = tmp_path_factory.mktemp("synth") / "synth24"
+    cfg = SynthConfig(num_images=24, camera=SynthConfig().camera.with_size(320, 240), max_objects=3,
+                      background_fraction=0.1, seed=0)
+    render_dataset(out, cfg, progress=False)
+    return out

@@ -1,0 +1,1 @@
+"""Deploy side: camera profiles, the class width table, EKF tracking, similar-triangle ranging, the detect runtime."""

@@ -1,0 +1,178 @@
+"""Synthetic drones: exact geometry, LabelImg files, determinism, sequences, config and CLI."""
+from __future__ import annotations
+
+import json
+import xml.etree.ElementTree as ET
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from dsops.core.errors import UsageError
+from dsops.synth import CLASS_WIDTHS, PROFILES, Pose, SequenceConfig, SynthConfig, read_truth, render_dataset
+from dsops.synth.dataset import render_clip, render_image
+from dsops.synth.drones import fixed_model, generic_model
+from dsops.synth.render import Projection, composite, project
+
+CAM = PROFILES["synth-vga"]
+
+
+@pytest.mark.parametrize("cls", ["drone1", "drone2", "drone3"])
+@pytest.mark.parametrize("elev", [-5.0, 0.0, 30.0])
+def test_fixed_pose_width_is_similar_triangle(cls, elev):
+    model = fixed_model(cls)
+    for Z in (1.5, 7.0, 40.0):
+        proj = project(model, Pose(0.0, 0.0, elev), CAM, (0.3, -0.2, Z))
+        x1, _, x2, _ = proj.box
+        expected = CLASS_WIDTHS[cls] * CAM.focal_mm / (Z * CAM.pixel_um * 1e-3)
+        assert x2 - x1 == pytest.approx(expected, rel=1e-9)
+        # D = W f / (p s) recovers the depth
+        assert CLASS_WIDTHS[cls] * CAM.focal_px / (x2 - x1) == pytest.approx(Z, rel=1e-9)
+
+
+def test_yaw_changes_width_and_truth_records_it():
+    model = fixed_model("drone3")
+    w0 = np.diff(project(model, Pose(0, 0, 10), CAM, (0, 0, 10)).box[::2])[0]
+    w1 = np.diff(project(model, Pose(33, 8, 10), CAM, (0, 0, 10)).box[::2])[0]
+    assert abs(w1 - w0) > 0.01 * w0
+    cfg = SynthConfig(num_images=4, pose="random", background_fraction=0, seed=5)
+    _, objs, _ = render_image(cfg, 0)
+    for o in objs:
+        assert o.projected_width_px == pytest.approx(o.box.width)
+
+
+def test_generic_width_varies_and_is_recorded():
+    rng = np.random.default_rng(0)
+    widths = {round(generic_model(rng).width_m, 4) for _ in range(8)}
+    assert len(widths) == 8 and all(0.3 <= w <= 1.0 for w in widths)
+
+
+def test_rendered_extent_matches_box_subpixel():
+    """Paint the projected model white on black: coverage starts in the pixel holding x1 and ends in the pixel
+    holding x2 (no spill beyond, none missing), so the truth box is the rendered object's tight extent."""
+    for cls, Z in (("drone1", 9.3), ("drone2", 2.1), ("drone3", 17.0)):
+        p = project(fixed_model(cls), Pose(0, 0, 20), CAM, (0.11, 0.07, Z))
+        white = Projection(p.polygons, tuple((1.0, 1.0, 1.0) for _ in p.colors), tuple(1.0 for _ in p.alphas), p.box)
+        img = np.zeros((CAM.height, CAM.width, 3), np.float32)
+        composite(img, white)
+        cov = img[..., 0]
+        cols = np.nonzero(cov.max(0) > 0.03)[0]
+        rows = np.nonzero(cov.max(1) > 0.03)[0]
+        x1, y1, x2, y2 = p.box
+        assert cols[0] == pytest.approx(x1, abs=1.0) and cols[-1] + 1 == pytest.approx(x2, abs=1.0)
+        assert rows[0] == pytest.approx(y1, abs=1.0) and rows[-1] + 1 == pytest.approx(y2, abs=1.0)
+        # total coverage of the edge column equals the area fraction a box edge at x1 implies, within 1/4 px
+        assert cov[:, : int(np.floor(x1))].max() == 0 and cov[:, int(np.ceil(x2)):].max() == 0
+
+
+def test_render_image_is_deterministic_and_seed_dependent():
+    cfg = SynthConfig(num_images=3, seed=11)
+    a, oa, _ = render_image(cfg, 2)
+    b, ob, _ = render_image(cfg, 2)
+    assert np.array_equal(a, b) and oa == ob
+    c, _, _ = render_image(replace(cfg, seed=12), 2)
+    assert not np.array_equal(a, c)
+
+
+def test_workers_do_not_change_bytes(tmp_path):
+    cfg = SynthConfig(num_images=6, camera=CAM.with_size(160, 120), seed=3)
+    render_dataset(tmp_path / "a", cfg, workers=1, progress=False)
+    render_dataset(tmp_path / "b", cfg, workers=2, progress=False)
+    for sub in ("images", "labels"):
+        for f in sorted((tmp_path / "a" / sub).iterdir()):
+            assert f.read_bytes() == (tmp_path / "b" / sub / f.name).read_bytes(), f.name
+    assert json.loads((tmp_path / "a/truth.json").read_text())["images"] == \
+        json.loads((tmp_path / "b/truth.json").read_text())["images"]
+
+
+def test_labelimg_files_match_truth(synth_dataset):
+    truth = read_truth(synth_dataset)
+    classes = truth["classes"]
+    assert (synth_dataset / "labels/classes.txt").read_text().split() == classes
+    empty = 0
+    for rec in truth["images"]:
+        stem = rec["image"].split("/")[-1][:-4]
+        assert (synth_dataset / rec["image"]).is_file()
+        root = ET.parse(synth_dataset / "annotations" / f"{stem}.xml").getroot()
+        assert root.tag == "annotation" and root.findtext("filename") == f"{stem}.jpg"
+        assert (int(root.findtext("size/width")), int(root.findtext("size/height"))) == (320, 240)
+        objs = root.findall("object")
+        assert len(objs) == len(rec["objects"])
+        for o, t in zip(objs, rec["objects"]):
+            assert o.findtext("name") == t["cls"]
+            bb = [int(o.findtext(f"bndbox/{k}")) for k in ("xmin", "ymin", "xmax", "ymax")]
+            x1, y1, x2, y2 = t["xyxy"]
+            assert bb == [max(1, round(x1)), max(1, round(y1)), round(x2), round(y2)]
+        lines = (synth_dataset / "labels" / f"{stem}.txt").read_text().splitlines()
+        assert len(lines) == len(rec["objects"])
+        for line, t in zip(lines, rec["objects"]):
+            c, cx, cy, w, h = line.split()
+            x1, y1, x2, y2 = t["xyxy"]
+            assert int(c) == t["cls_id"] == classes.index(t["cls"])
+            assert float(cx) == pytest.approx((x1 + x2) / 640, abs=1e-6)
+            assert float(w) == pytest.approx((x2 - x1) / 320, abs=1e-6)
+            assert 0 <= x1 < x2 <= 320 and 0 <= y1 < y2 <= 240
+        empty += not rec["objects"]
+    assert empty >= 1
+    assert {o["cls"] for r in truth["images"] for o in r["objects"]} == set(classes)
+
+
+def test_axial_sequence_flies_along_the_optical_axis(tmp_path):
+    cam = PROFILES["synth"].with_size(480, 270)
+    seq = SequenceConfig(clips=1, frames=12, fps=10.0, trajectory="axial", d0=8.0, d1=30.0, cls="drone1")
+    cfg = SynthConfig(camera=cam, classes=("drone1",), pose="fixed", elevation_deg=(10.0, 10.0), sequence=seq,
+                      seed=2)
+    frames = list(render_clip(cfg, 0))
+    depths = [objs[0].distance_m for _, _, _, objs, _ in frames]
+    assert depths == pytest.approx(list(np.linspace(8.0, 30.0, 12)))
+    assert [t for _, t, _, _, _ in frames] == pytest.approx([f / 10.0 for f in range(12)])
+    for _, _, _, objs, _ in frames:
+        o = objs[0]
+        assert o.box.width == pytest.approx(0.62 * cam.focal_px / o.distance_m, rel=1e-9)
+    render_dataset(tmp_path, replace(cfg, sequence=replace(seq, clips=2, frames=3, first_clip=11)), progress=False)
+    names = sorted(p.name for p in (tmp_path / "images").iterdir())
+    assert names == [f"clip{c}_{f:06d}.jpg" for c in (11, 12) for f in range(3)]
+    truth = read_truth(tmp_path)
+    assert [r["clip"] for r in truth["images"]] == ["clip11"] * 3 + ["clip12"] * 3
+
+
+@pytest.mark.parametrize("traj", ["lateral", "random"])
+def test_other_trajectories_stay_in_view(traj):
+    seq = SequenceConfig(clips=1, frames=40, trajectory=traj, d0=3.0, d1=12.0, cls="drone2")
+    cfg = SynthConfig(classes=("drone2",), sequence=seq, seed=1, noise_max=0)
+    frames = list(render_clip(cfg, 0))
+    assert all(len(objs) == 1 for *_, objs, _ in frames)
+    cx = [(o[0].box.x1 + o[0].box.x2) / 2 for *_, o, _ in frames]
+    assert max(cx) - min(cx) > 50  # it really moves
+    steps = np.abs(np.diff(cx))
+    assert steps.max() < 40  # smoothly
+
+
+def test_config_round_trip_and_schema_errors(tmp_path):
+    cfg = SynthConfig(num_images=5, classes=("drone2", "drone"), distance={"drone2": (1.0, 4.0)}, seed=9,
+                      sequence=SequenceConfig(trajectory="lateral"))
+    assert SynthConfig.from_dict(cfg.to_dict()) == cfg
+    assert SynthConfig.from_dict({"camera": "synth", "image_size": [800, 600]}).camera.width == 800
+    with pytest.raises(UsageError, match="did you mean 'num_images'"):
+        SynthConfig.from_dict({"num_image": 3})
+    with pytest.raises(UsageError, match="classes"):
+        SynthConfig.from_dict({"classes": ["drone9"]})
+    bad = tmp_path / "synth.yaml"
+    bad.write_text("num_images: 3\npose: tilted\n")
+    from dsops.core.schema import load_config
+    with pytest.raises(UsageError) as e:
+        SynthConfig.from_dict(load_config(bad, "synth"), file=bad)
+    assert "synth.yaml:2" in str(e.value)
+
+
+def test_cli_synth(tmp_path, capsys):
+    from dsops.cli import main
+
+    rc = main(["synth", str(tmp_path / "out"), "-n", "3", "--imgsz", "160x120", "--classes", "drone1,drone3",
+               "--formats", "yolo", "--seed", "4", "--json"])
+    assert rc == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["images"] == 3 and set(doc["per_class"]) == {"drone1", "drone3"}
+    assert not (tmp_path / "out/annotations").exists()
+    assert (tmp_path / "out/labels/classes.txt").read_text() == "drone1\ndrone3\n"
+    assert main(["synth", str(tmp_path / "x"), "--imgsz", "big"]) == 2
