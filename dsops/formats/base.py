@@ -124,3 +124,15 @@ def iter_files(folder: Path, suffix: str, *, exclude: tuple[str, ...] = ()) -> I
     for p in sorted(folder.iterdir()):
         if p.is_file() and p.name.lower().endswith(suffix) and p.name not in exclude and not p.name.startswith("."):
             yield p
+
+
+def flat_layout(path: Path, images: Path | None, classes: Path | None, labels: Path | None = None) -> Layout:
+    """LabelImg's layouts: a folder (or file) of annotations and an image folder (default: the same folder).
+    The root is the deepest folder holding both, so sample paths read like ``images/a.jpg``."""
+    path = Path(os.path.abspath(path))
+    ann_dir = path if path.is_dir() else path.parent
+    img_dir = Path(os.path.abspath(images)) if images else ann_dir
+    root = Path(os.path.commonpath([ann_dir, img_dir]))
+    return Layout(root=root, annotations=path, images=img_dir,
+                  classes_file=Path(os.path.abspath(classes)) if classes else None,
+                  labels=Path(os.path.abspath(labels)) if labels else None)

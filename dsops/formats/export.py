@@ -51,3 +51,19 @@ def image_depth(path: Path) -> int:
 
     with Image.open(path) as im:
         return 1 if im.mode in ("1", "L", "I;16", "I", "F") else 3
+
+
+def write_per_image(manifest, out: Path, samples, images: str, annotate) -> dict:
+    """Place every sample's image under ``out/images`` and call ``annotate(sample, flat_name, image_dst)`` for
+    the ones that carry an annotation (background images without one stay unannotated, as in the source)."""
+    samples = list(samples if samples is not None else manifest.samples)
+    names = output_names(samples)
+    n_box = 0
+    for s in samples:
+        rel = names[s.key]
+        dst = out / "images" / rel
+        place_image(manifest.image_path(s), dst, images)
+        if s.annotation is not None or s.boxes:
+            annotate(s, rel, dst)
+        n_box += len(s.boxes)
+    return {"images": len(samples), "boxes": n_box, "out": str(out)}

@@ -16,7 +16,8 @@ from typing import Iterable, Iterator, Sequence
 from dsops.core.io import atomic_write_bytes
 from dsops.core.types import Box
 from dsops.formats import safexml
-from dsops.formats.base import Entry, Layout, RawBox, Report, find_image_by_stem, iter_files, list_images, safe_child
+from dsops.formats.base import (Entry, Layout, RawBox, Report, find_image_by_stem, flat_layout, iter_files,
+                                list_images, safe_child)
 
 NAME = "voc"
 SUFFIX = ".xml"
@@ -75,6 +76,9 @@ def write_file(xml_path: str | os.PathLike, **kwargs) -> None:
 
 
 # --- reading ------------------------------------------------------------------------------------------------
+layout = flat_layout
+
+
 def detect(path: Path) -> bool:
     if path.is_file():
         return path.suffix.lower() == SUFFIX and _looks_voc(path)
@@ -202,22 +206,14 @@ def read(layout: Layout, report: Report) -> Iterator[Entry]:
 
 # --- dataset writer -----------------------------------------------------------------------------------------
 def write(manifest, out_dir: str | os.PathLike, *, samples=None, images: str = "copy") -> dict:
-    """Write images/ and Annotations/ as LabelImg would (one XML per image, ``path`` = the written image)."""
-    from dsops.formats.export import image_depth, output_names, place_image
+    """images/ and Annotations/ as LabelImg writes them (one XML per image, ``path`` = the written image)."""
+    from dsops.formats.export import image_depth, write_per_image
 
     out = Path(out_dir)
-    n_img = n_box = 0
-    samples = list(samples if samples is not None else manifest.samples)
-    names = output_names(samples)
-    for s in samples:
-        rel = names[s.key]
-        dst = out / "images" / rel
-        place_image(manifest.image_path(s), dst, images)
-        if s.annotation is not None or s.boxes:
-            write_file(out / "Annotations" / Path(rel).with_suffix(SUFFIX), filename=dst.name, width=s.width,
-                       height=s.height, depth=image_depth(dst), boxes=s.boxes, classes=manifest.classes,
-                       folder=dst.parent.name, path=str(dst.resolve()), truncated="box")
-        n_img += 1
-        n_box += len(s.boxes)
-    return {"images": n_img, "boxes": n_box, "out": str(out)}
 
+    def annotate(s, rel, dst):
+        write_file(out / "Annotations" / Path(rel).with_suffix(SUFFIX), filename=dst.name, width=s.width,
+                   height=s.height, depth=image_depth(dst), boxes=s.boxes, classes=manifest.classes,
+                   folder=dst.parent.name, path=str(dst.resolve()), truncated="box")
+
+    return write_per_image(manifest, out, samples, images, annotate)

@@ -15,7 +15,7 @@ from typing import Iterable, Iterator, Sequence
 from dsops.core.errors import DataError
 from dsops.core.io import atomic_write_text
 from dsops.core.types import Box
-from dsops.formats.base import Entry, Layout, RawBox, Report, iter_files, list_images
+from dsops.formats.base import Entry, Layout, RawBox, Report, flat_layout, iter_files, list_images
 from dsops.formats.voc import labelimg_bndbox
 
 NAME = "yolo"
@@ -54,6 +54,9 @@ def write_classes(path: str | os.PathLike, classes: Sequence[str]) -> None:
 
 
 # --- reading ------------------------------------------------------------------------------------------------
+layout = flat_layout
+
+
 def read_classes(path: Path, report: Report | None = None, rel: str | None = None) -> list[str]:
     """Names in id order. CRLF/LF and a missing final newline are accepted; a trailing empty line is not a class."""
     try:
@@ -181,19 +184,14 @@ def read(layout: Layout, report: Report) -> Iterator[Entry]:
 
 # --- dataset writer -----------------------------------------------------------------------------------------
 def write(manifest, out_dir: str | os.PathLike, *, samples=None, images: str = "copy") -> dict:
-    """LabelImg's own layout: images/ with a label .txt per annotated image in labels/, plus labels/classes.txt."""
-    from dsops.formats.export import output_names, place_image
+    """LabelImg's own layout: images/, a label .txt per annotated image in labels/, and labels/classes.txt."""
+    from dsops.formats.export import write_per_image
 
     out = Path(out_dir)
-    n_img = n_box = 0
-    samples = list(samples if samples is not None else manifest.samples)
-    names = output_names(samples)
-    for s in samples:
-        rel = names[s.key]
-        place_image(manifest.image_path(s), out / "images" / rel, images)
-        if s.annotation is not None or s.boxes:
-            write_file(out / "labels" / Path(rel).with_suffix(SUFFIX), s.boxes, s.width, s.height)
-        n_img += 1
-        n_box += len(s.boxes)
+
+    def annotate(s, rel, dst):
+        write_file(out / "labels" / Path(rel).with_suffix(SUFFIX), s.boxes, s.width, s.height)
+
+    result = write_per_image(manifest, out, samples, images, annotate)
     write_classes(out / "labels" / CLASSES_FILE, manifest.classes)
-    return {"images": n_img, "boxes": n_box, "out": str(out)}
+    return result

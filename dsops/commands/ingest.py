@@ -1,0 +1,83 @@
+"""`dsops ingest`: annotation sources -> manifest (JSON Lines) + validation report."""
+from __future__ import annotations
+
+from dsops.cli import add_json_flag, emit
+
+NAME = "ingest"
+HELP = "read LabelImg VOC/YOLO/CreateML, Ultralytics, darknet or COCO annotations into a checked manifest"
+DESCRIPTION = """\
+Read one or more annotation sources, check every image (decoded) and box, and write a manifest of the accepted
+images plus a report in which every quarantined image and dropped box has its reason.
+
+examples:
+  dsops ingest data/normalized-labels --images data/images --classes data/drone.names \\
+      --subset generalization --class-map classmap.yaml -o dronenet.jsonl
+  dsops ingest labels/ --format voc --images images/ --subset custom -o custom.jsonl
+  dsops ingest --config ingest.yaml -o all.jsonl
+"""
+
+
+def add_source_arguments(p) -> None:
+    p.add_argument("sources", nargs="*", metavar="SOURCE",
+                   help="annotation folder (voc, yolo, createml), data.yaml, darknet list file or COCO JSON")
+    p.add_argument("--format", default="auto",
+                   choices=["auto", "voc", "yolo", "createml", "ultralytics", "darknet", "coco"])
+    p.add_argument("--images", help="image folder (default: beside the annotations; darknet: the root to "
+                                     "resolve list entries under)")
+    p.add_argument("--classes", help="class-names file (YOLO classes.txt, darknet .names)")
+    p.add_argument("--labels", help="darknet: folder of the YOLO label files")
+    p.add_argument("--subset", choices=["custom", "generalization"], help="subset tag for these sources")
+    p.add_argument("--name", help="dataset name (default: the first source's folder name)")
+    p.add_argument("--class-map", help="class map YAML (rename / merge / drop / classes)")
+    p.add_argument("--config", help="ingest config YAML (schemas/ingest.schema.json) instead of SOURCE options")
+    p.add_argument("--header-only", action="store_true",
+                   help="read image headers only (faster; a corrupt pixel stream goes unnoticed)")
+
+
+def add_arguments(p) -> None:
+    add_source_arguments(p)
+    p.add_argument("-o", "--output", required=True, help="manifest to write (.jsonl)")
+    p.add_argument("--report", help="validation report to write (default: OUTPUT with .report.json)")
+    p.add_argument("--strict", action="store_true", help="exit 1 when any image was quarantined or box dropped")
+    add_json_flag(p)
+
+
+def config_from_args(args):
+    from dsops.core.errors import UsageError
+    from dsops.ingest import ClassMap, IngestConfig, SourceSpec
+    from dsops.ingest import config as ingest_config
+
+    if args.config:
+        if args.sources:
+            raise UsageError("give sources either on the command line or in --config, not both")
+        cfg = ingest_config.load(args.config)
+        if args.name:
+            cfg.name = args.name
+    else:
+        if not args.sources:
+            raise UsageError("no SOURCE given", fix="name an annotation folder or file, or pass --config FILE")
+        specs = [SourceSpec(s, args.format, args.subset, args.images, args.classes, args.labels)
+                 for s in args.sources]
+        cm = ClassMap.load(args.class_map) if args.class_map else None
+        cfg = IngestConfig(args.name or "", specs, cm)  # no name: the first source's name
+    if args.header_only:
+        cfg.decode = False
+    return cfg
+
+
+def run(args) -> int:
+    from pathlib import Path
+
+    from dsops.ingest import run as run_ingest
+
+    cfg = config_from_args(args)
+    manifest, report = run_ingest(cfg)
+    out = Path(args.output)
+    report_path = Path(args.report) if args.report else out.with_name(out.name.rsplit(".", 1)[0] + ".report.json")
+    manifest.write(out)
+    report.write(report_path)
+    doc = {"manifest": str(out), "version": manifest.version, "report": str(report_path), **report.counts(),
+           "balanced": report.balanced}
+    emit(args, doc, report.summary() + f"\nwrote {out} (version {manifest.version}) and {report_path}")
+    failed = args.strict and (report.images_quarantined or report.boxes_dropped)
+    return 1 if failed or not report.balanced else 0

@@ -1,0 +1,342 @@
+"""Ingest: annotation sources -> one manifest plus a report in which nothing is lost silently.
+
+Readers (dsops.formats) parse annotation files and file findings; this module checks every image (thread pool),
+converts raw boxes to core Boxes in continuous pixel coordinates, applies the class map and the edge tolerance,
+quarantines every image with an ERROR finding and counts every box it does not keep, with the reason.
+"""
+from __future__ import annotations
+
+import os
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+from dsops.core.errors import UsageError
+from dsops.core.findings import Finding, Severity
+from dsops.core.io import sha256_file, sha256_json
+from dsops.core.manifest import Manifest
+from dsops.core.types import SUBSETS, Box, Sample, Source
+from dsops import formats
+from dsops.formats.base import Entry, Layout, RawBox
+from dsops.ingest import codes, images
+from dsops.ingest.classmap import DROP, ClassMap
+from dsops.ingest.report import DroppedBox, Quarantined, Report
+
+
+@dataclass
+class SourceSpec:
+    """One annotation source. ``path``: the annotation folder (VOC, YOLO, CreateML), a data.yaml (Ultralytics),
+    a list file (darknet) or a COCO JSON. ``images``: where the images are (default: beside the annotations).
+    ``classes``: the class-names file (YOLO/darknet; default classes.txt). ``labels``: darknet's label folder."""
+
+    path: str
+    format: str = "auto"
+    subset: str | None = None
+    images: str | None = None
+    classes: str | None = None
+    labels: str | None = None
+    name: str | None = None
+
+    def __post_init__(self):
+        if self.subset is not None and self.subset not in SUBSETS:
+            raise UsageError(f"subset {self.subset!r} is not one of {', '.join(SUBSETS)}",
+                             fix="tag each source `custom` or `generalization` (the paper's two subsets)")
+        self.path = str(self.path)
+        for k in ("images", "classes", "labels"):
+            if getattr(self, k) is not None:
+                setattr(self, k, str(getattr(self, k)))
+
+
+@dataclass
+class IngestConfig:
+    name: str
+    sources: list[SourceSpec]
+    class_map: ClassMap | None = None
+    decode: bool = True
+    hair_fraction: float = codes.HAIR_FRACTION
+    hair_px: float = codes.HAIR_PX
+    workers: int = field(default_factory=lambda: max(1, min(8, os.cpu_count() or 1)))
+
+    def to_dict(self) -> dict:
+        return {"name": self.name, "sources": [asdict(s) for s in self.sources],
+                "class_map": self.class_map.to_dict() if self.class_map else None, "decode": self.decode,
+                "hair_fraction": self.hair_fraction, "hair_px": self.hair_px}
+
+
+def _source_name(spec: SourceSpec, layout: Layout, taken: set[str]) -> str:
+    base = spec.name or (layout.root.name or "source")
+    name, i = base, 2
+    while name in taken:
+        name, i = f"{base}-{i}", i + 1
+    return name
+
+
+def _resolve(spec: SourceSpec) -> tuple[str, Layout]:
+    path = Path(spec.path)
+    if not path.exists():
+        raise UsageError("source not found", file=spec.path, fix="check the path (a folder, data.yaml, list or JSON)")
+    fmt = formats.detect(path) if spec.format == "auto" else spec.format
+    mod = formats.get(fmt)
+    return fmt, mod.layout(path, spec.images, spec.classes, spec.labels)
+
+
+class _Collector:
+    """The report function handed to readers; findings carry the severity and fix of their code."""
+
+    def __init__(self, source: str, sink: list):
+        self.source, self.sink = source, sink
+        self.errors: dict[str, set[str]] = {}   # image -> error codes filed against it: these quarantine it
+
+    def __call__(self, code: str, file: str, message: str, *, line=None, element=None, image=None, fix=None):
+        c = codes.CODES[code]
+        self.sink.append((self.source, Finding(code, c.severity, file, message, fix if fix is not None else c.fix,
+                                               line, element, image)))
+        if image is not None and c.severity == Severity.ERROR:
+            self.errors.setdefault(image, set()).add(code)
+
+
+def ingest(specs: list[SourceSpec], *, name: str, class_map: ClassMap | None = None, decode: bool = True,
+           progress: bool = True, **options) -> tuple[Manifest, Report]:
+    """Read every source, check everything, return the manifest of accepted images and the balanced report."""
+    config = IngestConfig(name, list(specs), class_map, decode, **options)
+    return run(config, progress=progress)
+
+
+def run(config: IngestConfig, *, progress: bool = True) -> tuple[Manifest, Report]:
+    t0 = time.perf_counter()
+    if not config.sources:
+        raise UsageError("no sources to ingest", fix="give at least one annotation folder or file")
+    report = Report(config.name, config.to_dict())
+    sources: list[Source] = []
+    per_source: list[tuple[Source, Layout, list[Entry], list[str] | None, _Collector]] = []
+    taken: set[str] = set()
+    for spec in config.sources:
+        fmt, layout = _resolve(spec)
+        src_name = _source_name(spec, layout, taken)
+        taken.add(src_name)
+        mod = formats.get(fmt)
+        report_fn = _Collector(src_name, report.findings)
+        declared = mod.classes(layout) if hasattr(mod, "classes") else None
+        entries = _claim_once(list(mod.read(layout, report_fn)), source_name=src_name, rep=report_fn,
+                              report=report)
+        ann_files = sorted({e.annotation for e in entries if e.annotation})
+        ann_hash = sha256_json([[a, _hash_or_none(layout.root / a)] for a in ann_files])
+        source = Source(src_name, str(layout.root), fmt, spec.subset, ann_hash)
+        sources.append(source)
+        per_source.append((source, layout, entries, declared, report_fn))
+
+    # Check every image once, in parallel (cv2 decode and hashing release the GIL).
+    jobs = [(layout, e) for _, layout, entries, _, _ in per_source for e in entries if e.image is not None]
+    infos = _check_images(jobs, config.decode, config.workers, progress)
+
+    classes = _class_order(config.class_map, per_source)
+    samples: list[Sample] = []
+    info_iter = iter(infos)
+    for source, layout, entries, _, rep in per_source:
+        for entry in entries:
+            report.annotation_files += entry.annotation is not None
+            if entry.image is None:
+                _orphan(entry, source, rep, report)
+                continue
+            info = next(info_iter)
+            sample = _build(entry, info, source, config, classes, rep, report)
+            if sample is not None:
+                samples.append(sample)
+    _flag_duplicates(samples, report)
+    if not config.name:
+        config.name = report.name = sources[0].name
+        report.config = config.to_dict()
+    # a class map listing `classes` fixes the ids; otherwise classes no box uses are still kept (they have ids)
+    manifest = Manifest(config.name, classes, sources, samples,
+                        {"ingest": {"config": config.to_dict(), "counts": report.counts()}})
+    report.manifest_version = manifest.content_hash()
+    report.elapsed_s = time.perf_counter() - t0
+    return manifest, report
+
+
+def _hash_or_none(path: Path) -> str | None:
+    try:
+        return sha256_file(path)
+    except OSError:
+        return None
+
+
+def _check_images(jobs, decode: bool, workers: int, progress: bool) -> list[images.ImageInfo]:
+    def one(job):
+        layout, entry = job
+        return images.check(layout.root / entry.image, layout.root, decode=decode)
+
+    from tqdm import tqdm
+
+    bar = tqdm(total=len(jobs), desc="checking images", unit="img", disable=not progress or len(jobs) < 500,
+               leave=False)
+    out = []
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        for info in pool.map(one, jobs, chunksize=16):
+            out.append(info)
+            bar.update()
+    bar.close()
+    return out
+
+
+def _class_order(class_map: ClassMap | None, per_source) -> list[str]:
+    if class_map is not None and class_map.classes is not None:
+        return list(class_map.classes)
+    order: dict[str, None] = {}
+
+    def add(label):
+        if label is None:
+            return
+        mapped = class_map.apply(label) if class_map else label
+        if mapped is not DROP:
+            order.setdefault(mapped, None)
+
+    for _, _, entries, declared, _ in per_source:
+        for label in declared or ():
+            if label:
+                add(label)
+        for e in entries:
+            for b in e.boxes:
+                if b.drop is None:
+                    add(b.label)
+    return list(order)
+
+
+def _orphan(entry: Entry, source: Source, rep, report: Report) -> None:
+    report.orphan_annotations += 1
+    rep("annotation-without-image", entry.annotation, f"no image found for this annotation "
+        f"({len(entry.boxes)} box(es) dropped)")
+    for b in entry.boxes:
+        report.boxes_seen += 1
+        report.dropped.append(DroppedBox(source.name, entry.annotation, b.drop or "annotation-without-image",
+                                         None, b.line, b.element, b.label))
+
+
+def _claim_once(entries: list[Entry], *, source_name: str, rep, report: Report) -> list[Entry]:
+    """One entry per image. A second annotation file for an image is an error against that image (the two files
+    disagree, so the image is quarantined); the second file's boxes are counted and dropped here."""
+    owner: dict[str, str | None] = {}
+    out = []
+    for e in entries:
+        if e.image is not None and e.image in owner:
+            report.annotation_files += 1
+            rep("annotation-conflict", e.annotation or e.image, f"{e.image} is already annotated by "
+                f"{owner[e.image]}", image=e.image)
+            for b in e.boxes:
+                report.boxes_seen += 1
+                report.dropped.append(DroppedBox(source_name, e.annotation or e.image, "annotation-conflict",
+                                                 e.image, b.line, b.element, b.label))
+            continue
+        if e.image is not None:
+            owner[e.image] = e.annotation
+        out.append(e)
+    return out
+
+
+def _build(entry: Entry, info: images.ImageInfo, source: Source, config: IngestConfig, classes: list[str],
+           rep: _Collector, report: Report) -> Sample | None:
+    image, ann = entry.image, entry.annotation
+    file = ann or image
+    report.images_seen += 1
+    for code, msg in info.problems:
+        rep(code, image, msg, image=image)
+    W, H = info.width, info.height
+    if W and H and entry.declared_size and entry.declared_size != (W, H):
+        if entry.declared_size == (0, 0):
+            rep("voc-bad-size", ann, "<size> is 0x0; the real image size is used", element="size", image=image)
+        else:
+            rep("size-mismatch", ann, f"the annotation says {entry.declared_size[0]}x{entry.declared_size[1]}, "
+                f"the image is {W}x{H}", element="size", image=image)
+    kept: list[Box] = []
+    box_reasons: list[str | None] = []
+    clipped = 0
+    for i, rb in enumerate(entry.boxes):
+        report.boxes_seen += 1
+        reason, box, was_clipped = _box(rb, i, W, H, config, classes, kept, file, image, rep)
+        box_reasons.append(reason)
+        if box is not None:
+            kept.append(box)
+            clipped += was_clipped
+    errors = sorted(rep.errors.get(image, ()))
+    if errors:
+        report.quarantined.append(Quarantined(source.name, image, errors, ann))
+        for rb, reason in zip(entry.boxes, box_reasons):
+            report.dropped.append(DroppedBox(source.name, file, reason or "image-quarantined", image, rb.line,
+                                             rb.element, rb.label))
+        return None
+    for rb, reason in zip(entry.boxes, box_reasons):
+        if reason is not None:
+            report.dropped.append(DroppedBox(source.name, file, reason, image, rb.line, rb.element, rb.label))
+    report.images_accepted += 1
+    report.boxes_kept += len(kept)
+    report.boxes_clipped += clipped
+    if not kept:
+        report.background += 1
+        if ann is None:
+            rep("image-without-annotation", image, "no annotation file; kept as a background image", image=image)
+        elif not entry.boxes:
+            rep("image-without-boxes", ann, "the annotation has no boxes; kept as a background image", image=image)
+    tags = [f"exif-orientation:{info.orientation}"] if info.orientation != 1 else []
+    return Sample(image, info.sha256, W, H, tuple(kept), source.name, ann, source.subset, entry.split,
+                  tags=tuple(tags))
+
+
+def _box(rb: RawBox, i: int, W, H, config: IngestConfig, classes: list[str], kept: list[Box], file: str,
+         image: str, rep):
+    """(drop reason or None, Box, clipped?) for one raw box; files the finding for whatever is wrong."""
+    if rb.drop is not None:
+        return rb.drop, None, False
+    label = rb.label
+    if config.class_map is not None:
+        mapped = config.class_map.apply(label)
+        if mapped is DROP:
+            rep("class-dropped", file, f"class {label!r} is dropped by the class map", line=rb.line,
+                element=rb.element, image=image)
+            return "class-dropped", None, False
+        label = mapped
+    if label not in classes:
+        rep("class-unknown", file, f"class {label!r} is not in the class list {classes}", line=rb.line,
+            element=rb.element, image=image)
+        return "class-unknown", None, False
+    if W is None:  # the image failed its checks (an error is filed); the box goes with the image
+        return None, None, False
+    x1, y1, x2, y2 = (rb.x1 * W, rb.y1 * H, rb.x2 * W, rb.y2 * H) if rb.normalized else (rb.x1, rb.y1, rb.x2, rb.y2)
+    where = dict(line=rb.line, element=rb.element, image=image)
+    if x2 <= x1 or y2 <= y1:
+        rep("box-degenerate", file, f"box {i} has width {x2 - x1:g} and height {y2 - y1:g} px", **where)
+        return "box-degenerate", None, False
+    tol_x = max(config.hair_px, config.hair_fraction * W)
+    tol_y = max(config.hair_px, config.hair_fraction * H)
+    out_x = max(0.0, -x1, x2 - W)
+    out_y = max(0.0, -y1, y2 - H)
+    clipped = False
+    if out_x > 0 or out_y > 0:
+        if out_x > tol_x or out_y > tol_y:
+            rep("box-outside-image", file, f"box {i} ({x1:.1f}, {y1:.1f}, {x2:.1f}, {y2:.1f}) lies outside the "
+                f"{W}x{H} image by {max(out_x, out_y):.1f} px (tolerance {tol_x:.1f}x{tol_y:.1f} px)", **where)
+            return "box-outside-image", None, False
+        x1, y1, x2, y2 = max(x1, 0.0), max(y1, 0.0), min(x2, float(W)), min(y2, float(H))
+        rep("box-clipped", file, f"box {i} stuck out of the {W}x{H} image by {max(out_x, out_y):.3g} px; clipped",
+            **where)
+        clipped = True
+    box = Box(classes.index(label), x1, y1, x2, y2, rb.difficult, rb.truncated)
+    if any(k.cls == box.cls and k.xyxy == box.xyxy for k in kept):
+        rep("box-duplicate", file, f"box {i} repeats an earlier box of class {label!r}; the copy is dropped", **where)
+        return "box-duplicate", None, False
+    return None, box, clipped
+
+
+def _flag_duplicates(samples: list[Sample], report: Report) -> None:
+    """Tag byte-identical images (both kept, the later ones point at the first) and file a warning for each."""
+    first: dict[str, Sample] = {}
+    for i, s in enumerate(samples):
+        if s.sha256 in first:
+            orig = first[s.sha256]
+            samples[i] = s.replace(tags=list(s.tags) + [f"duplicate-of:{orig.key}"])
+            report.duplicate_images += 1
+            c = codes.CODES["image-duplicate"]
+            report.findings.append((s.source, Finding("image-duplicate", c.severity, s.image,
+                                                      f"same bytes as {orig.key}", c.fix, image=s.image)))
+        else:
+            first[s.sha256] = s

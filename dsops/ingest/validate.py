@@ -1,0 +1,100 @@
+"""`validate`: check sources (a dry-run ingest) or an existing manifest against the files on disk."""
+from __future__ import annotations
+
+import os
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+from dsops.core.findings import Finding
+from dsops.core.manifest import Manifest
+from dsops.ingest import codes, images
+from dsops.ingest.report import DroppedBox, Quarantined, Report
+
+
+def validate(target, *, decode: bool = True, progress: bool = True, **options) -> Report:
+    """``target``: a Manifest, a manifest path (.jsonl), a SourceSpec or a list of them."""
+    from dsops.ingest.ingest import SourceSpec, ingest
+
+    if isinstance(target, (str, os.PathLike)) and str(target).endswith(".jsonl"):
+        target = Manifest.read(target)
+    if isinstance(target, Manifest):
+        return validate_manifest(target, decode=decode, progress=progress)
+    specs = [target] if isinstance(target, SourceSpec) else list(target)
+    name = options.pop("name", None) or "validate"
+    return ingest(specs, name=name, decode=decode, progress=progress, **options)[1]
+
+
+def validate_manifest(manifest: Manifest, *, decode: bool = True, progress: bool = True) -> Report:
+    """Every sample's image still exists, has the recorded bytes and size, and every box is a valid box."""
+    t0 = time.perf_counter()
+    report = Report(manifest.name, {"manifest": manifest.name, "version": manifest.version, "decode": decode})
+    roots = {s.name: Path(s.root) for s in manifest.sources}
+
+    def one(s):
+        path = manifest.image_path(s)
+        if not (path.exists() or path.is_symlink()):
+            return None
+        return images.check(path, roots[s.source], decode=decode)
+
+    from tqdm import tqdm
+
+    with ThreadPoolExecutor(max_workers=max(1, min(8, os.cpu_count() or 1))) as pool:
+        infos = list(tqdm(pool.map(one, manifest.samples, chunksize=16), total=len(manifest.samples),
+                          desc="validating", unit="img", disable=not progress or len(manifest.samples) < 500,
+                          leave=False))
+
+    for s, info in zip(manifest.samples, infos):
+        found: list[Finding] = []
+
+        def rep(code, message, **kw):
+            c = codes.CODES[code]
+            f = Finding(code, c.severity, kw.pop("file", s.image), message, c.fix, image=s.image, **kw)
+            found.append(f)
+            report.findings.append((s.source, f))
+
+        report.images_seen += 1
+        if info is None:
+            rep("image-missing", f"{manifest.image_path(s)} does not exist")
+        else:
+            for code, msg in info.problems:
+                rep(code, msg)
+            if info.sha256 and info.sha256 != s.sha256:
+                rep("image-changed", f"sha256 is {info.sha256[:12]}, the manifest has {s.sha256[:12]}")
+            elif info.width is not None and (info.width, info.height) != (s.width, s.height):
+                rep("image-changed", f"size is {info.width}x{info.height}, the manifest has {s.width}x{s.height}")
+        reasons: list[str | None] = []
+        for i, b in enumerate(s.boxes):
+            report.boxes_seen += 1
+            where = dict(file=s.annotation or s.image, element=f"boxes[{i}]")
+            if not 0 <= b.cls < len(manifest.classes):
+                rep("class-id-out-of-range", f"box {i} has class {b.cls}; the manifest has "
+                    f"{len(manifest.classes)} classes", **where)
+                reasons.append("class-id-out-of-range")
+            elif b.x2 <= b.x1 or b.y2 <= b.y1:
+                rep("box-degenerate", f"box {i} has width {b.width:g} and height {b.height:g}", **where)
+                reasons.append("box-degenerate")
+            elif b.x1 < 0 or b.y1 < 0 or b.x2 > s.width or b.y2 > s.height:
+                rep("box-outside-image", f"box {i} {b.xyxy} is not inside the {s.width}x{s.height} image", **where)
+                reasons.append("box-outside-image")
+            elif any(k.cls == b.cls and k.xyxy == b.xyxy for k in s.boxes[:i]):
+                rep("box-duplicate", f"box {i} repeats an earlier box", **where)
+                reasons.append("box-duplicate")
+            else:
+                reasons.append(None)
+        errors = sorted({f.code for f in found if f.severity == codes.E})
+        if errors:
+            report.quarantined.append(Quarantined(s.source, s.image, errors, s.annotation))
+        else:
+            report.images_accepted += 1
+        for i, (b, r) in enumerate(zip(s.boxes, reasons)):
+            if errors or r is not None:
+                report.dropped.append(DroppedBox(s.source, s.annotation or s.image, r or "image-quarantined",
+                                                 s.image, element=f"boxes[{i}]"))
+            else:
+                report.boxes_kept += 1
+        if not errors and not s.boxes:
+            report.background += 1
+    report.manifest_version = manifest.content_hash()
+    report.elapsed_s = time.perf_counter() - t0
+    return report
