@@ -35,3 +35,21 @@ def synth_dataset(tmp_path_factory) -> Path:
                       background_fraction=0.1, seed=0)
     render_dataset(out, cfg, progress=False)
     return out
+
+
+@pytest.fixture
+def make_image():
+    """``make_image(path, w=64, h=48, ext=None)`` writes a small real image (noise, so sha256s differ) and
+    returns its path; the format follows the suffix (.jpg, .png, .bmp)."""
+    import cv2
+    import numpy as np
+
+    rng = np.random.default_rng(0)
+
+    def make(path, w: int = 64, h: int = 48) -> Path:
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        assert cv2.imwrite(str(path), rng.integers(0, 255, (h, w, 3), dtype=np.uint8))
+        return path
+
+    return make
