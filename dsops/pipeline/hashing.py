@@ -111,10 +111,17 @@ def _source_hash(name: str) -> str:
     return h.hexdigest()
 
 
+# Import names whose distribution is named otherwise (importlib.metadata.packages_distributions() would find them,
+# but it reads every installed package's file list: seconds per call).
+DISTRIBUTIONS = {"cv2": ("opencv-python-headless", "opencv-python", "opencv-contrib-python"), "PIL": ("Pillow",),
+                 "yaml": ("PyYAML",), "sklearn": ("scikit-learn",), "onnxruntime": ("onnxruntime", "onnxruntime-gpu")}
+
+
 def _dist_version(name: str) -> str:
     top = name.split(".")[0]
-    dist = importlib.metadata.packages_distributions().get(top, [top])[0]  # e.g. cv2 -> opencv-python-headless
-    try:
-        return f"{dist} {importlib.metadata.version(dist)}"
-    except importlib.metadata.PackageNotFoundError:
-        return "not installed"
+    for dist in DISTRIBUTIONS.get(top, (top,)):
+        try:
+            return f"{dist} {importlib.metadata.version(dist)}"
+        except importlib.metadata.PackageNotFoundError:
+            continue
+    return f"{top} not installed"

@@ -1,0 +1,46 @@
+# dsops quickstart: synthetic drones -> manifest -> validation, about a minute on 2 CPU cores, nothing downloaded.
+#
+#   dsops run pipelines/quickstart.yaml              # outputs, lock file and logs in ./work/quickstart/
+#   dsops run pipelines/quickstart.yaml              # again: every stage is skipped (nothing changed)
+#   dsops run pipelines/quickstart.yaml --dry-run    # after an edit: what would run, and why
+#
+# Inputs are STAGE.OUTPUT or paths relative to this file; outputs are relative to the workdir.
+# Stage kinds and their params: `dsops stages`; the file's schema: schemas/pipeline.schema.json.
+name: quickstart
+stages:
+  synth:
+    kind: synth
+    description: LabelImg-style VOC + YOLO labels and exact truth for 400 synthetic 640x480 frames
+    params:                    # schemas/synth.schema.json
+      num_images: 400
+      camera: synth-vga        # 640x480, 4 mm lens, 2.9 um pixels
+      classes: [drone1, drone2, drone3]
+      max_objects: 3
+      background_fraction: 0.1
+      width_px: [12, 150]      # box widths from tiny (far) to large (near)
+      seed: 0
+    outputs:
+      dataset: synth/dataset
+
+  ingest:
+    kind: ingest
+    inputs:
+      synth: synth.dataset     # one input per annotation source
+    params:                    # schemas/stage-ingest.schema.json
+      name: quickstart
+      sources:
+        synth: {format: voc, subset: custom, annotations: annotations, images: images}
+      class_map:
+        classes: [drone1, drone2, drone3]   # fixes the class ids (VOC files only carry names)
+    outputs:
+      manifest: ingest/manifest.jsonl
+      report: ingest/report.json
+
+  validate:
+    kind: validate
+    inputs:
+      manifest: ingest.manifest
+    params:                    # schemas/stage-validate.schema.json
+      max_errors: 0            # any error fails the run here, before training sees the data
+    outputs:
+      report: validate/report.json

@@ -1,0 +1,107 @@
+"""pipelines/quickstart.yaml (synth -> ingest -> validate) on a copy in tmp_path, shrunk to a few images."""
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from conftest import HERE
+from dsops.cli import main
+from dsops.core.manifest import Manifest
+
+QUICKSTART = HERE.parents[1] / "pipelines" / "quickstart.yaml"
+
+
+@pytest.fixture
+def quickstart(tmp_path):
+    text = QUICKSTART.read_text()
+    assert "num_images: 400" in text
+    path = tmp_path / "pipelines" / "quickstart.yaml"
+    path.parent.mkdir()
+    # the real file, with fewer and smaller images so the test takes seconds
+    path.write_text(text.replace("num_images: 400", "num_images: 6\n      image_size: [160, 120]")
+                        .replace("width_px: [12, 150]", "width_px: [8, 40]"))
+    return path
+
+
+def dsops_run(path, capsys, *extra) -> tuple[int, dict]:
+    code = main(["run", str(path), "--workdir", str(path.parent.parent / "work"), "--json", *extra])
+    return code, json.loads(capsys.readouterr().out)
+
+
+def statuses(doc) -> dict:
+    return {s["name"]: s["status"] for s in doc["stages"]}
+
+
+def edit(path, old, new):
+    text = path.read_text()
+    assert old in text
+    path.write_text(text.replace(old, new))
+
+
+def test_quickstart_runs_then_skips_then_reruns_only_what_an_edit_touches(quickstart, capsys):
+    code, doc = dsops_run(quickstart, capsys)
+    assert code == 0 and statuses(doc) == {"synth": "ran", "ingest": "ran", "validate": "ran"}
+    work = quickstart.parent.parent / "work"
+    manifest = Manifest.read(work / "ingest" / "manifest.jsonl")
+    assert len(manifest) == 6 and manifest.classes == ["drone1", "drone2", "drone3"]
+    assert manifest.sources[0].root == str(work / "synth" / "dataset")   # the final place, not the staging one
+    assert json.loads((work / "validate" / "report.json").read_text())["counts"]["findings"]["error"] == 0
+
+    code, doc = dsops_run(quickstart, capsys)
+    assert code == 0 and set(statuses(doc).values()) == {"skipped"}
+
+    edit(quickstart, "max_errors: 0", "max_errors: 3")
+    code, doc = dsops_run(quickstart, capsys, "--dry-run")
+    assert statuses(doc) == {"synth": "would-skip", "ingest": "would-skip", "validate": "would-run"}
+    assert doc["stages"][2]["reasons"] == ["params changed (max_errors: 0 -> 3)"]
+    code, doc = dsops_run(quickstart, capsys)
+    assert statuses(doc) == {"synth": "skipped", "ingest": "skipped", "validate": "ran"}
+
+    edit(quickstart, "subset: custom", "subset: generalization")
+    code, doc = dsops_run(quickstart, capsys)
+    assert statuses(doc) == {"synth": "skipped", "ingest": "ran", "validate": "ran"}
+    assert doc["stages"][2]["reasons"] == ["input manifest changed"]
+
+    edit(quickstart, "seed: 0", "seed: 1")
+    code, doc = dsops_run(quickstart, capsys)
+    assert code == 0 and set(statuses(doc).values()) == {"ran"}
+
+
+def test_a_tampered_output_is_noticed_and_rebuilt(quickstart, capsys):
+    dsops_run(quickstart, capsys)
+    image = sorted((quickstart.parent.parent / "work" / "synth" / "dataset" / "images").iterdir())[0]
+    good = image.read_bytes()
+    image.write_bytes(good[:200])
+    code, doc = dsops_run(quickstart, capsys)
+    assert code == 0 and statuses(doc) == {"synth": "ran", "ingest": "skipped", "validate": "skipped"}
+    assert doc["stages"][0]["reasons"] == ["output dataset changed since it was written"]
+    assert image.read_bytes() == good
+
+
+def test_validate_gate_fails_the_run_with_the_findings_and_keeps_the_old_report(tmp_path, capsys):
+    import cv2
+    import numpy as np
+
+    from dsops.core.types import Sample, Source
+
+    cv2.imwrite(str(tmp_path / "a.png"), np.zeros((8, 8, 3), np.uint8))
+    from dsops.core.io import sha256_file
+
+    def write_manifest(image):
+        Manifest("m", ["drone"], [Source("s", str(tmp_path), "voc")],
+                 [Sample(image, sha256_file(tmp_path / "a.png"), 8, 8, source="s")]).write(tmp_path / "m.jsonl")
+
+    write_manifest("a.png")
+    pipe = tmp_path / "pipelines" / "p.yaml"
+    pipe.parent.mkdir()
+    pipe.write_text("stages:\n  validate: {inputs: {manifest: ../m.jsonl}}\n")
+    code, doc = dsops_run(pipe, capsys)
+    assert code == 0 and statuses(doc) == {"validate": "ran"}
+    report = (tmp_path / "work" / "validate" / "report.json").read_text()
+
+    write_manifest("gone.png")
+    code, doc = dsops_run(pipe, capsys)
+    assert code == 1 and doc["status"] == "failed" and doc["stages"][0]["reasons"] == ["input manifest changed"]
+    assert "validation found 1 errors" in doc["stages"][0]["error"] and "image-missing" in doc["stages"][0]["error"]
+    assert (tmp_path / "work" / "validate" / "report.json").read_text() == report

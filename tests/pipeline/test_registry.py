@@ -1,0 +1,24 @@
+"""Every stage kind in dsops/stages/ keeps the stage contract (parametrized over the registry, so new stages
+are checked for free)."""
+from __future__ import annotations
+
+import jsonschema
+import pytest
+
+from dsops.core.schema import load_schema
+from dsops.pipeline.hashing import code_versions
+from dsops.pipeline.registry import known_kinds, load_kind
+
+
+@pytest.mark.parametrize("kind", known_kinds())
+def test_stage_module_keeps_the_contract(kind):
+    k = load_kind(kind)                  # raises on a broken contract
+    assert k.description, f"{kind}: give it a DESCRIPTION or a docstring for `dsops stages`"
+    if k.params_schema:
+        jsonschema.Draft202012Validator.check_schema(load_schema(k.params_schema))
+    versions = code_versions(k.code)
+    assert all(v and "not installed" not in v for v in versions.values()), versions
+
+
+def test_core_stage_kinds_exist():
+    assert {"synth", "ingest", "validate"} <= set(known_kinds())
