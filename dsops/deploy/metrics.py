@@ -1,0 +1,65 @@
+"""Tracking and ranging quality against known truth: RMS position error, frame-to-frame jitter, id switches,
+mean relative distance error."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+def centre(xyxy) -> np.ndarray:
+    b = np.asarray(xyxy, dtype=np.float64).reshape(-1, 4)
+    return np.stack([(b[:, 0] + b[:, 2]) / 2, (b[:, 1] + b[:, 3]) / 2], 1)
+
+
+@dataclass(frozen=True)
+class SeriesError:
+    rms_px: float       # RMS of the centre error over frames with an estimate
+    jitter_px: float    # RMS of the frame-to-frame change of the error (consecutive frames with estimates)
+    frames: int
+
+
+def series_error(est: list, truth: np.ndarray) -> SeriesError:
+    """``est``: per frame an xyxy (4,) estimate or None; ``truth``: (T, 4) true boxes."""
+    err = [None if e is None else centre(e)[0] - centre(t)[0] for e, t in zip(est, truth)]
+    have = [e for e in err if e is not None]
+    if not have:
+        return SeriesError(float("nan"), float("nan"), 0)
+    rms = float(np.sqrt(np.mean(np.sum(np.square(have), 1))))
+    steps = [b - a for a, b in zip(err[:-1], err[1:]) if a is not None and b is not None]
+    jit = float(np.sqrt(np.mean(np.sum(np.square(steps), 1)))) if steps else float("nan")
+    return SeriesError(rms, jit, len(have))
+
+
+def id_switches(assignments: list[dict[int, int | None]]) -> int:
+    """``assignments``: per frame {truth id: track id or None}. A switch is a truth object matched to a track id
+    different from the one it was last matched to (CLEAR-MOT's IDSW)."""
+    last: dict[int, int] = {}
+    switches = 0
+    for frame in assignments:
+        for gt, tid in frame.items():
+            if tid is None:
+                continue
+            if gt in last and last[gt] != tid:
+                switches += 1
+            last[gt] = tid
+    return switches
+
+
+def match_truth(truth_xyxy: np.ndarray, est_xyxy: np.ndarray, iou_min: float = 0.3) -> list[tuple[int, int]]:
+    """Optimal one-to-one (truth index, estimate index) pairs with IoU >= iou_min."""
+    from scipy.optimize import linear_sum_assignment
+
+    from dsops.inference import box_iou
+
+    if not len(truth_xyxy) or not len(est_xyxy):
+        return []
+    iou = box_iou(np.asarray(truth_xyxy, np.float64), np.asarray(est_xyxy, np.float64))
+    r, c = linear_sum_assignment(-iou)
+    return [(int(i), int(j)) for i, j in zip(r, c) if iou[i, j] >= iou_min]
+
+
+def mean_relative_error(real, measured) -> float:
+    """mean |d_real - d_mea| / d_real, the paper's ranging metric."""
+    real, measured = np.asarray(real, np.float64), np.asarray(measured, np.float64)
+    return float(np.mean(np.abs(real - measured) / real))
