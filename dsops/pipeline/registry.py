@@ -31,6 +31,7 @@ class StageKind:
     description: str
     run: Callable
     wants_context: bool
+    check: Callable | None = None    # check(params, inputs) at load time; raises UsageError
 
     def to_dict(self) -> dict:
         return {"kind": self.kind, "inputs": list(self.inputs), "optional_inputs": list(self.optional_inputs),
@@ -96,7 +97,8 @@ def check_module(module: ModuleType, kind: str) -> StageKind:
     return StageKind(kind=kind, module=module, inputs=inputs, optional_inputs=optional,
                      extra_inputs=bool(getattr(module, "EXTRA_INPUTS", False)), outputs=outputs,
                      params_schema=schema, code=code,
-                     description=getattr(module, "DESCRIPTION", "") or _first_line(module.__doc__), run=fn, wants_context="context" in sig.parameters)
+                     description=getattr(module, "DESCRIPTION", "") or _first_line(module.__doc__), run=fn, wants_context="context" in sig.parameters,
+                     check=getattr(module, "check", None))
 
 
 def _names(module, attr, bad, default=None, dotted=False) -> tuple[str, ...]:

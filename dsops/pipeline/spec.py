@@ -106,6 +106,7 @@ class _Binder:
         for stage in self.stages.values():
             stage.inputs = {k: self._input(stage, k, v) for k, v in (self.doc[stage.name] or {}).get("inputs", {}).items()}
             stage.upstream = tuple(dict.fromkeys(i.producer[0] for i in stage.inputs.values() if i.producer))
+            self._stage_check(stage)
 
     def error(self, key_path: list, message: str, fix: str | None = None) -> UsageError:
         dotted = ".".join(str(p) for p in key_path)
@@ -150,6 +151,15 @@ class _Binder:
                 raise self.error(kp + ["outputs", k], f"output path {p} is the workdir or contains it",
                                  fix="give the output a path inside the workdir, e.g. NAME/OUTPUT")
         return Stage(name, kind, params, {}, outputs, index)
+
+    def _stage_check(self, stage: Stage) -> None:
+        """The kind's own load-time check of params against inputs (e.g. ingest: sources name inputs)."""
+        if stage.kind.check is None:
+            return
+        try:
+            stage.kind.check(stage.params, {k: i.path for k, i in stage.inputs.items()})
+        except UsageError as e:
+            raise self.error(["stages", stage.name, "params"], e.message, e.fix) from None
 
     def _check_outputs_disjoint(self) -> None:
         seen: list[tuple[Path, str, str]] = []

@@ -17,6 +17,9 @@ Optional, all compatible with the above:
                                            # a dict gives each output a default file name; an output the pipeline
                                            # does not place goes to WORKDIR/<stage name>/<default name>
     DESCRIPTION = "one line for `dsops stages`"
+    def check(params, inputs) -> None:     # at pipeline load, before anything runs: cross-checks the schema cannot
+                                           # express (inputs: resolved paths that may not exist yet); raise
+                                           # UsageError, reported with the pipeline file and stages.NAME.params
     def run(params, inputs, outputs, *, context): ...
                                            # ``context`` (dsops.pipeline.context.StageContext) gives the stage
                                            # name, a logger, ``progress(iterable, total=, desc=)`` bars and

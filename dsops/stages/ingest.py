@@ -40,20 +40,41 @@ def run(params: dict, inputs: dict[str, Path], outputs: dict[str, Path], *, cont
             "warnings": counts["findings"]["warning"], "balanced": report.balanced}
 
 
+def check(params: dict, inputs: dict[str, Path]) -> None:
+    """At pipeline load: every params.sources key is a source input and its sub-paths stay inside it."""
+    source_paths(params.get("sources", {}), {k: v for k, v in inputs.items() if k not in OPTIONAL_INPUTS})
+
+
 def source_specs(sources: dict, inputs: dict[str, Path]) -> list:
     """One SourceSpec per source input, in input order; params.sources[NAME] says how to read input NAME."""
     from dsops.ingest.ingest import SourceSpec
 
+    return [SourceSpec(path=str(paths.pop("annotations")), format=sources.get(name, {}).get("format", "auto"),
+                       subset=sources.get(name, {}).get("subset"), name=sources.get(name, {}).get("name", name),
+                       **{k: str(v) for k, v in paths.items()})
+            for name, paths in source_paths(sources, inputs).items()]
+
+
+def source_paths(sources: dict, inputs: dict[str, Path]) -> dict[str, dict[str, Path]]:
     unknown = [k for k in sources if k not in inputs]
     if unknown:
-        raise UsageError(f"params.sources names {unknown[0]!r}, which is not an input of this stage",
+        raise UsageError(f"sources names {unknown[0]!r}, which is not an input of this stage",
                          fix=f"inputs: {', '.join(inputs) or '(none)'}; each key of sources must be one of them")
     if not inputs:
         raise UsageError("ingest has no source inputs", fix="add inputs: {NAME: a folder or STAGE.OUTPUT}")
-    specs = []
+    out = {}
     for name, root in inputs.items():
-        s = sources.get(name, {})
-        sub = {k: str(root / s[k]) for k in ("images", "classes", "labels") if k in s}
-        specs.append(SourceSpec(path=str(root / s.get("annotations", ".")), format=s.get("format", "auto"),
-                                subset=s.get("subset"), name=s.get("name", name), **sub))
-    return specs
+        s = {"annotations": ".", **sources.get(name, {})}
+        out[name] = {k: _inside(root, s[k], f"sources.{name}.{k}")
+                     for k in ("annotations", "images", "classes", "labels") if k in s}
+    return out
+
+
+def _inside(root: Path, sub: str, key: str) -> Path:
+    """Sub-paths must stay inside their input: only inputs are hashed, so a file outside would go unnoticed."""
+    path = (root / sub).resolve()
+    if not path.is_relative_to(root.resolve()):
+        raise UsageError(f"{key}: {sub!r} leads outside the input folder {root}",
+                         fix="make the folder holding both annotations and images the input, "
+                             "or add the other folder as an input of its own")
+    return path

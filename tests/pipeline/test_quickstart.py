@@ -105,3 +105,16 @@ def test_validate_gate_fails_the_run_with_the_findings_and_keeps_the_old_report(
     assert code == 1 and doc["status"] == "failed" and doc["stages"][0]["reasons"] == ["input manifest changed"]
     assert "validation found 1 errors" in doc["stages"][0]["error"] and "image-missing" in doc["stages"][0]["error"]
     assert (tmp_path / "work" / "validate" / "report.json").read_text() == report
+
+
+def test_ingest_refuses_a_source_path_outside_its_input(tmp_path):
+    from dsops.core.errors import UsageError
+    from dsops.stages.ingest import source_specs
+
+    (tmp_path / "data" / "ann").mkdir(parents=True)
+    specs = source_specs({"d": {"annotations": "ann", "images": "imgs"}}, {"d": tmp_path / "data"})
+    assert specs[0].path == str(tmp_path / "data" / "ann") and specs[0].name == "d"
+    with pytest.raises(UsageError, match=r"sources.d.images: '../elsewhere' leads outside the input"):
+        source_specs({"d": {"images": "../elsewhere"}}, {"d": tmp_path / "data"})
+    with pytest.raises(UsageError, match="names 'e', which is not an input"):
+        source_specs({"e": {}}, {"d": tmp_path / "data"})

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import os
 
 import pytest
 
@@ -155,3 +156,15 @@ def test_lock_file_matches_its_schema_and_records_every_stage(toy_pipeline):
     # the stage saw its final location through the context, though it wrote to staging
     assert lock["stages"]["make"]["summary"]["final"] == str(toy_pipeline.parent / "work" / "make" / "items")
     validate(res.to_dict(), "run")
+
+
+def test_a_second_run_on_the_same_workdir_is_refused(toy_pipeline):
+    from dsops.core.errors import UsageError
+
+    work = toy_pipeline.parent / "work"
+    work.mkdir()
+    (work / ".running").write_text(str(os.getppid()))            # a live process holds the workdir
+    with pytest.raises(UsageError, match=r"another dsops run \(pid \d+\) is using this workdir"):
+        run(toy_pipeline)
+    (work / ".running").write_text("999999999")                  # a dead one: its marker is stale
+    assert run(toy_pipeline).ok and not (work / ".running").exists()

@@ -94,3 +94,14 @@ def test_default_workdir_is_work_name_under_the_cwd(tmp_path, toy_stages, monkey
     path.write_text("stages:\n  m: {kind: toy_make, params: {n: 1}}\n")
     monkeypatch.chdir(tmp_path)
     assert load_pipeline(path).workdir == tmp_path / "work" / "demo"
+
+
+def test_a_kinds_own_check_runs_at_load_time(tmp_path):
+    (tmp_path / "data").mkdir()
+    err = load_error(tmp_path, """\
+stages:
+  ingest:
+    inputs: {d: data}
+    params: {name: x, sources: {e: {format: voc}}}
+""")
+    assert "stages.ingest.params: sources names 'e', which is not an input" in str(err) and err.line == 4
