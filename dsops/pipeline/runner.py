@@ -74,10 +74,6 @@ class RunResult:
                 "duration_s": round(self.duration_s, 3), "stages": [s.to_dict() for s in self.stages]}
 
 
-class StageFailed(DsopsError):
-    exit_code = 1
-
-
 def run_pipeline(pipeline: Pipeline, *, force: tuple[str, ...] = (), until: str | None = None,
                  dry_run: bool = False, show_progress: bool = False) -> RunResult:
     for name in (*force, *([until] if until else [])):
@@ -89,6 +85,11 @@ def run_pipeline(pipeline: Pipeline, *, force: tuple[str, ...] = (), until: str 
     t0 = time.perf_counter()
     result = RunResult(pipeline.file, pipeline.workdir, pipeline.lock_path, None, dry_run)
     lock = read_lock(pipeline.lock_path, pipeline.name, pipeline.file)
+    if lock["pipeline"] != str(pipeline.file):
+        # Records are compared by content, so they still hold; but two files sharing one workdir is usually a slip.
+        log.warning("%s was written for %s, now used by %s (do two pipelines share this workdir?)",
+                    pipeline.lock_path, lock["pipeline"], pipeline.file)
+        lock["pipeline"] = str(pipeline.file)
     with contextlib.ExitStack() as stack:
         if not dry_run:
             stack.enter_context(_workdir_guard(pipeline.workdir))
