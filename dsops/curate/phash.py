@@ -1,0 +1,116 @@
+"""Perceptual hashes: a 64-bit DCT hash (pHash) of the whole image and of a few crop windows, cached by sha256.
+
+pHash (Zauner 2010, as in the imagehash library): grey, resize to 32x32 (area), 2-D DCT, keep the 8x8 lowest
+frequencies, one bit per coefficient above their median. It survives resizing and recompression (distance <= 4 of 64
+on DroneNet) but not cropping: a 5 % crop moves every frequency and costs 15-30 bits. So each image also gets hashes
+of WINDOWS, sub-rectangles a cropped copy is likely to equal (centre crops, and crops from one side or one corner).
+Two images are near duplicates when either one's full-image hash is close to any window hash of the other.
+
+The cache is a JSON sidecar {sha256: [16-hex-digit hash per window]}, keyed by the image bytes' sha256 so renamed or
+moved images are not re-hashed, and stamped with HASH_VERSION so a change of the recipe invalidates it.
+"""
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Callable, Iterable, Sequence
+
+import numpy as np
+
+from dsops.core.errors import DataError
+from dsops.core.io import atomic_write_json
+
+# (x0, y0, x1, y1) as fractions of width / height. Index 0 must be the full image.
+WINDOWS: tuple[tuple[float, float, float, float], ...] = (
+    (0.0, 0.0, 1.0, 1.0),
+    (0.04, 0.04, 0.96, 0.96), (0.08, 0.08, 0.92, 0.92),                              # centre crops
+    (0.05, 0.0, 1.0, 1.0), (0.0, 0.0, 0.95, 1.0), (0.0, 0.05, 1.0, 1.0), (0.0, 0.0, 1.0, 0.95),  # one side
+    (0.05, 0.05, 1.0, 1.0), (0.0, 0.05, 0.95, 1.0), (0.05, 0.0, 1.0, 0.95), (0.0, 0.0, 0.95, 0.95),  # corners
+)
+HASH_VERSION = "phash-dct8-w11-v1"
+CACHE_KIND = "dsops.phash-cache"
+
+
+def phash64(gray: np.ndarray) -> int:
+    """pHash of a 2-D uint8 image as an unsigned 64-bit integer (bit 63 = lowest frequency)."""
+    import cv2
+
+    small = cv2.resize(gray, (32, 32), interpolation=cv2.INTER_AREA).astype(np.float32)
+    low = cv2.dct(small)[:8, :8]
+    bits = (low > np.median(low)).reshape(-1)
+    return int(np.packbits(bits).view(">u8")[0])
+
+
+def image_hashes(gray: np.ndarray) -> np.ndarray:
+    """(len(WINDOWS),) uint64: pHash of every window of ``gray`` (H, W)."""
+    h, w = gray.shape[:2]
+    out = np.empty(len(WINDOWS), dtype=np.uint64)
+    for k, (x0, y0, x1, y1) in enumerate(WINDOWS):
+        crop = gray[int(round(y0 * h)):int(round(y1 * h)), int(round(x0 * w)):int(round(x1 * w))]
+        out[k] = phash64(crop)
+    return out
+
+
+def hash_file(path: str | os.PathLike) -> np.ndarray:
+    import cv2
+
+    gray = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+    if gray is None:
+        raise DataError("image cannot be decoded", file=str(path),
+                        fix="re-run `dsops ingest` (it quarantines unreadable images) or remove the file")
+    return image_hashes(gray)
+
+
+class HashCache:
+    """sha256 -> window hashes, persisted as one JSON file written atomically."""
+
+    def __init__(self, path: str | os.PathLike | None):
+        self.path = Path(path) if path else None
+        self.entries: dict[str, np.ndarray] = {}
+        self.dirty = False
+        if self.path and self.path.is_file():
+            try:
+                doc = json.loads(self.path.read_text(encoding="utf-8"))
+            except json.JSONDecodeError as e:
+                raise DataError(f"hash cache is not JSON: {e.msg}", file=str(self.path),
+                                fix="delete the file; it is rebuilt on the next run") from None
+            if doc.get("kind") == CACHE_KIND and doc.get("version") == HASH_VERSION:
+                self.entries = {k: np.array([int(x, 16) for x in v], dtype=np.uint64)
+                                for k, v in doc.get("hashes", {}).items()}
+
+    def get(self, sha256: str) -> np.ndarray | None:
+        return self.entries.get(sha256)
+
+    def put(self, sha256: str, hashes: np.ndarray) -> None:
+        self.entries[sha256] = hashes
+        self.dirty = True
+
+    def save(self) -> None:
+        if not (self.path and self.dirty):
+            return
+        doc = {"kind": CACHE_KIND, "version": HASH_VERSION, "windows": [list(w) for w in WINDOWS],
+               "hashes": {k: [f"{int(x):016x}" for x in v] for k, v in sorted(self.entries.items())}}
+        atomic_write_json(self.path, doc, indent=None)
+        self.dirty = False
+
+
+def hash_images(items: Sequence[tuple[str, Path]], cache: HashCache | None = None,
+                progress: Callable[[Iterable], Iterable] | None = None) -> np.ndarray:
+    """(N, len(WINDOWS)) uint64 for ``items`` = [(sha256, path)]; each distinct sha256 is hashed once."""
+    cache = cache or HashCache(None)
+    out = np.empty((len(items), len(WINDOWS)), dtype=np.uint64)
+    todo: dict[str, list[int]] = {}
+    for i, (sha, path) in enumerate(items):
+        hit = cache.get(sha)
+        if hit is not None:
+            out[i] = hit
+        else:
+            todo.setdefault(sha, []).append(i)
+    jobs = list(todo.items())
+    for sha, rows in (progress(jobs) if progress else jobs):
+        h = hash_file(items[rows[0]][1])
+        cache.put(sha, h)
+        out[rows] = h
+    cache.save()
+    return out
