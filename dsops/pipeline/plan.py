@@ -6,7 +6,6 @@ An empty list of reasons means "skip: unchanged". Reasons are short sentences fo
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 from dsops.core.io import sha256_json
@@ -16,10 +15,7 @@ from dsops.pipeline.spec import Stage
 
 def rel(path: Path, workdir: Path) -> str:
     """How a path is written in the lock: relative to the workdir where it can be, else absolute."""
-    try:
-        return Path(os.path.relpath(path, workdir)).as_posix() if path.is_relative_to(workdir) else str(path)
-    except ValueError:  # another drive on Windows
-        return str(path)
+    return path.relative_to(workdir).as_posix() if path.is_relative_to(workdir) else str(path)
 
 
 def artifact(path: Path, workdir: Path, cache: HashCache) -> dict:

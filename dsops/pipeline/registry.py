@@ -97,7 +97,8 @@ def check_module(module: ModuleType, kind: str) -> StageKind:
     return StageKind(kind=kind, module=module, inputs=inputs, optional_inputs=optional,
                      extra_inputs=bool(getattr(module, "EXTRA_INPUTS", False)), outputs=outputs,
                      params_schema=schema, code=code,
-                     description=getattr(module, "DESCRIPTION", "") or _first_line(module.__doc__), run=fn, wants_context="context" in sig.parameters,
+                     description=getattr(module, "DESCRIPTION", "") or _first_line(module.__doc__), run=fn,
+                     wants_context="context" in sig.parameters,
                      check=getattr(module, "check", None))
 
 

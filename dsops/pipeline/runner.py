@@ -80,7 +80,8 @@ def run_pipeline(pipeline: Pipeline, *, force: tuple[str, ...] = (), until: str 
         if name not in pipeline.stages:
             near = difflib.get_close_matches(name, pipeline.stages, n=1)
             raise UsageError(f"no stage {name!r} in the pipeline", file=str(pipeline.file),
-                             fix=(f"did you mean {near[0]!r}? " if near else "") + f"stages: {', '.join(pipeline.stages)}")
+                             fix=(f"did you mean {near[0]!r}? " if near else "") +
+                             f"stages: {', '.join(pipeline.stages)}")
     selected = set(pipeline.with_upstream(until) if until else pipeline.stages)
     t0 = time.perf_counter()
     result = RunResult(pipeline.file, pipeline.workdir, pipeline.lock_path, None, dry_run)
@@ -92,7 +93,7 @@ def run_pipeline(pipeline: Pipeline, *, force: tuple[str, ...] = (), until: str 
         lock["pipeline"] = str(pipeline.file)
     with contextlib.ExitStack() as stack:
         if not dry_run:
-            stack.enter_context(_workdir_guard(pipeline.workdir))
+            stack.enter_context(_workdir_guard(pipeline.guard_path))
             result.log = stack.enter_context(_run_log(pipeline.log_dir))
         cache = HashCache(None if dry_run else pipeline.hash_cache_path)
         log.info("pipeline %s (%s), workdir %s", pipeline.name, pipeline.file, pipeline.workdir)
@@ -198,7 +199,8 @@ def _check_summary(stage: Stage, summary) -> dict:
         return json.loads(json.dumps(summary))
     except (TypeError, ValueError) as e:
         raise DsopsError(f"stage {stage.name!r} returned a summary that is not JSON: {e}",
-                         file=stage.kind.module.__file__, fix="return plain numbers, strings, lists and dicts") from None
+                         file=stage.kind.module.__file__,
+                         fix="return plain numbers, strings, lists and dicts") from None
 
 
 def _move_into_place(staged: dict[str, Path], final: dict[str, Path], trash: Path) -> None:
@@ -263,16 +265,15 @@ def _run_log(log_dir: Path):
 
 
 @contextlib.contextmanager
-def _workdir_guard(workdir: Path):
+def _workdir_guard(marker: Path):
     """One `dsops run` per workdir at a time: two would move outputs under each other."""
-    workdir.mkdir(parents=True, exist_ok=True)
-    marker = workdir / ".running"
+    marker.parent.mkdir(parents=True, exist_ok=True)
     try:
         fd = os.open(marker, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
     except FileExistsError:
         pid = marker.read_text().strip() or "?"
         if pid.isdigit() and _alive(int(pid)):
-            raise UsageError(f"another dsops run (pid {pid}) is using this workdir", file=str(workdir),
+            raise UsageError(f"another dsops run (pid {pid}) is using this workdir", file=str(marker.parent),
                              fix="wait for it to finish, or pass another --workdir") from None
         marker.unlink()  # left by a run that was killed
         fd = os.open(marker, os.O_CREAT | os.O_EXCL | os.O_WRONLY)

@@ -66,6 +66,11 @@ class Pipeline:
     def hash_cache_path(self) -> Path:
         return self.workdir / ".cache" / "hashes.json"
 
+    @property
+    def guard_path(self) -> Path:
+        """Holds the pid of the `dsops run` using the workdir."""
+        return self.workdir / ".running"
+
     def with_upstream(self, name: str) -> list[str]:
         """``name`` and every stage it depends on, in run order."""
         need, todo = set(), [name]
@@ -90,21 +95,25 @@ def load_pipeline(path: str | os.PathLike, *, workdir: str | os.PathLike | None 
         wd = (path.parent / doc["workdir"]).resolve()
     else:
         wd = (Path.cwd() / "work" / name).resolve()
-    binder = _Binder(path, wd, doc["stages"])
-    return Pipeline(path, name, wd, binder.ordered())
+    pipeline = Pipeline(path, name, wd)
+    reserved = (pipeline.lock_path, pipeline.log_dir, pipeline.staging_dir, pipeline.hash_cache_path.parent,
+                pipeline.guard_path)
+    pipeline.stages = _Binder(path, wd, doc["stages"], reserved).ordered()
+    return pipeline
 
 
 class _Binder:
-    def __init__(self, file: Path, workdir: Path, stages_doc: dict):
+    def __init__(self, file: Path, workdir: Path, stages_doc: dict, reserved: tuple[Path, ...]):
         self.file = file
         self.workdir = workdir
+        self.reserved = reserved
         self.doc = stages_doc
         self.stages: dict[str, Stage] = {}
         for i, (name, spec) in enumerate(stages_doc.items()):
-            self.stages[name] = self._stage(i, name, spec or {})
+            self.stages[name] = self._stage(i, name, spec)
         self._check_outputs_disjoint()
         for stage in self.stages.values():
-            stage.inputs = {k: self._input(stage, k, v) for k, v in (self.doc[stage.name] or {}).get("inputs", {}).items()}
+            stage.inputs = {k: self._input(stage, k, v) for k, v in self.doc[stage.name].get("inputs", {}).items()}
             stage.upstream = tuple(dict.fromkeys(i.producer[0] for i in stage.inputs.values() if i.producer))
             self._stage_check(stage)
 
@@ -117,8 +126,8 @@ class _Binder:
         kp = ["stages", name]
         kind_name = spec.get("kind", name)
         if kind_name not in known_kinds():
-            raise self.error(kp + ["kind"] if "kind" in spec else kp,
-                             f"unknown stage kind {kind_name!r}" + ("" if "kind" in spec else " (the stage name, as no kind: is given)"),
+            implicit = "" if "kind" in spec else " (the stage name, as no kind: is given)"
+            raise self.error(kp + ["kind"] if "kind" in spec else kp, f"unknown stage kind {kind_name!r}{implicit}",
                              fix=unknown_kind_fix(kind_name))
         kind = load_kind(kind_name)
         params = spec.get("params", {})
@@ -147,9 +156,13 @@ class _Binder:
         for k, default in kind.outputs.items():
             outputs.setdefault(k, (self.workdir / name / default).resolve())
         for k, p in outputs.items():
-            if p == self.workdir or self.workdir.is_relative_to(p):
+            if self.workdir.is_relative_to(p):
                 raise self.error(kp + ["outputs", k], f"output path {p} is the workdir or contains it",
                                  fix="give the output a path inside the workdir, e.g. NAME/OUTPUT")
+            clash = next((r for r in self.reserved if _overlap(p, r)), None)
+            if clash is not None:
+                raise self.error(kp + ["outputs", k], f"output path {p} overlaps {clash.name}, which the runner "
+                                 "keeps in the workdir", fix="choose another path")
         return Stage(name, kind, params, {}, outputs, index)
 
     def _stage_check(self, stage: Stage) -> None:
@@ -166,7 +179,7 @@ class _Binder:
         for stage in self.stages.values():
             for out, p in stage.outputs.items():
                 for q, other, other_out in seen:
-                    if p == q or p.is_relative_to(q) or q.is_relative_to(p):
+                    if _overlap(p, q):
                         how = "the same path" if p == q else "overlapping paths"
                         raise self.error(["stages", stage.name, "outputs", out],
                                          f"{how} as {other}.{other_out} ({p})",
@@ -198,7 +211,7 @@ class _Binder:
     def _producer(self, p: Path) -> tuple[str, str] | None:
         for s in self.stages.values():
             for out, q in s.outputs.items():
-                if p == q or p.is_relative_to(q) or q.is_relative_to(p):
+                if _overlap(p, q):
                     return s.name, out
         return None
 
@@ -233,6 +246,11 @@ class _Binder:
             path.append(n)
 
 
+def _overlap(p: Path, q: Path) -> bool:
+    """One is the other or lies inside it."""
+    return p.is_relative_to(q) or q.is_relative_to(p)
+
+
 def _did_you_mean(word: str, choices, what: str) -> str:
     choices = list(choices)
     near = difflib.get_close_matches(word, choices, n=1)
@@ -248,8 +266,9 @@ def _reject_duplicate_keys(path: Path) -> None:
             seen = {}
             for k, v in node.value:
                 if k.value in seen:
-                    raise UsageError(f"{'.'.join(key_path + [k.value])}: key given twice (first on line {seen[k.value]})",
-                                     file=str(path), line=k.start_mark.line + 1, fix="rename or merge one of them")
+                    dotted = ".".join(key_path + [k.value])
+                    raise UsageError(f"{dotted}: key given twice (first on line {seen[k.value]})", file=str(path),
+                                     line=k.start_mark.line + 1, fix="rename or merge one of them")
                 seen[k.value] = k.start_mark.line + 1
                 walk(v, key_path + [str(k.value)])
         elif isinstance(node, yaml.SequenceNode):

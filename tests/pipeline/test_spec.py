@@ -105,3 +105,8 @@ stages:
     params: {name: x, sources: {e: {format: voc}}}
 """)
     assert "stages.ingest.params: sources names 'e', which is not an input" in str(err) and err.line == 4
+
+
+def test_an_output_cannot_take_the_runners_own_places(tmp_path, toy_stages):
+    err = load_error(tmp_path, "stages:\n  m: {kind: toy_make, params: {n: 1}, outputs: {items: logs/x}}\n")
+    assert "overlaps logs, which the runner keeps in the workdir" in str(err)
