@@ -77,7 +77,8 @@ def resolve_list(path: Path, root: Path, report: Report) -> list[tuple[int, str,
             out.append((i, s, hits[0]))
             by_name += 1
         else:
-            why = "no file of that name" if not hits else f"{len(hits)} files of that name ({', '.join(Path(os.path.relpath(h, root)).as_posix() for h in hits[:3])})"
+            shown = ", ".join(Path(os.path.relpath(h, root)).as_posix() for h in hits[:3])
+            why = f"{len(hits)} files of that name ({shown})" if hits else "no file of that name"
             report("list-entry-unresolved", rel_list, f"{s!r}: {why} under {root}", line=i)
             out.append((i, s, None))
     if by_name:
