@@ -2,6 +2,8 @@
 are checked for free)."""
 from __future__ import annotations
 
+from pathlib import Path
+
 import jsonschema
 import pytest
 
@@ -22,3 +24,17 @@ def test_stage_module_keeps_the_contract(kind):
 
 def test_core_stage_kinds_exist():
     assert {"synth", "ingest", "validate"} <= set(known_kinds())
+
+
+PIPELINES = sorted((Path(__file__).parents[2] / "pipelines").glob("*.yaml"))
+
+
+@pytest.mark.parametrize("path", PIPELINES, ids=[p.stem for p in PIPELINES])
+def test_every_shipped_pipeline_loads(path, tmp_path):
+    """Schema, kinds, params, references and order of each pipelines/*.yaml, without running anything."""
+    from dsops.pipeline import load_pipeline
+
+    if "drone-net" in path.read_text() and not (path.parent / "../../shared/datasets/drone-net").is_dir():
+        pytest.skip("DroneNet is not at ../shared/datasets/drone-net")
+    pipeline = load_pipeline(path, workdir=tmp_path)
+    assert pipeline.stages and not any(tmp_path.iterdir())
