@@ -168,3 +168,14 @@ def test_a_second_run_on_the_same_workdir_is_refused(toy_pipeline):
         run(toy_pipeline)
     (work / ".running").write_text("999999999")                  # a dead one: its marker is stale
     assert run(toy_pipeline).ok and not (work / ".running").exists()
+
+
+def test_ctrl_c_in_a_stage_leaves_no_partial_output_and_frees_the_workdir(toy_pipeline):
+    run(toy_pipeline)
+    work = toy_pipeline.parent / "work"
+    edit(toy_pipeline, "outputs: {report: reports/report.txt}",
+         "outputs: {report: reports/report.txt}\n    params: {mode: interrupt}")
+    with pytest.raises(KeyboardInterrupt):
+        run(toy_pipeline)
+    assert (work / "reports" / "report.txt").read_text() == "count=6\n"
+    assert not (work / ".staging").exists() and not (work / ".running").exists()

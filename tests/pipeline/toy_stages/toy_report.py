@@ -18,6 +18,8 @@ def run(params, inputs, outputs):
     outputs["report"].write_text("half a rep")          # a partial write, then...
     if mode == "raise":
         raise DataError("the count is unacceptable", file=str(inputs["count"]), fix="count better")
+    if mode == "interrupt":
+        raise KeyboardInterrupt                         # Ctrl-C in the middle of the stage
     if mode == "bug":
         raise ZeroDivisionError("division by zero in toy_report")
     outputs["report"].write_text(f"count={count}\n")
