@@ -104,7 +104,8 @@ def run_pipeline(pipeline: Pipeline, *, force: tuple[str, ...] = (), until: str 
                 result.stages.append(StageResult(stage.name, stage.kind.kind, NOT_REACHED))
                 continue
             if stage.name not in selected:
-                result.stages.append(StageResult(stage.name, stage.kind.kind, EXCLUDED, ["not needed by --until " + until]))
+                result.stages.append(StageResult(stage.name, stage.kind.kind, EXCLUDED,
+                                                 [f"not needed by --until {until}"]))
                 continue
             res = _visit(pipeline, stage, lock, cache, force, dry_run, pending, show_progress)
             result.stages.append(res)
