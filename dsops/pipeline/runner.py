@@ -120,7 +120,8 @@ def run_pipeline(pipeline: Pipeline, *, force: tuple[str, ...] = (), until: str 
 def _visit(pipeline: Pipeline, stage: Stage, lock: dict, cache: HashCache, force, dry_run: bool,
            pending: set[str], show_progress: bool) -> StageResult:
     fp = static_fingerprint(stage)
-    waiting = [u for u in stage.upstream if u in pending and dry_run]
+    # In a dry run an upstream stage that would run has not written its outputs: this stage's inputs are unknown.
+    waiting = [u for u in stage.upstream if u in pending] if dry_run else []
     try:
         inputs = None if waiting else {k: _input_artifact(pipeline, stage, k, cache) for k in stage.inputs}
     except DataError as e:
@@ -139,7 +140,7 @@ def _visit(pipeline: Pipeline, stage: Stage, lock: dict, cache: HashCache, force
     log.info("%s: run: %s", stage.name, "; ".join(reasons))
     try:
         entry = _execute(pipeline, stage, fp, inputs, cache, show_progress)
-    except Exception as e:  # recorded and re-raised as the run's result: the run stops here
+    except Exception as e:  # the stage failed: its error (a bug's with traceback) is the run's result
         expected = isinstance(e, DsopsError)
         log.error("%s: failed: %s", stage.name, e, exc_info=not expected)
         text = str(e) if expected else "".join(traceback.format_exception(e)).rstrip()
