@@ -13,6 +13,11 @@ current filtered width (px),
     Q = discrete white-noise acceleration of std q_acc w (px/s^2) on (cx, vx) and (cy, vy),
         random walk of std q_size w (px/s^(1/2)) on w and h.
 Defaults were tuned on synthetic sequences (benchmarks/tracking.py); fixed matrices can be passed instead.
+
+Extension (``size_velocity=True``, off by default so the default is the paper's filter): the state gains
+[vw, vh] and w, h follow the same constant-velocity model as the centre. A drone flying along the optical axis
+changes its width steadily (w = W f / (D s)); the paper's random-walk size lags behind that ramp, which biases
+the range; with a size velocity the lag vanishes (benchmarks/ranging.py reports both).
 """
 from __future__ import annotations
 
@@ -26,9 +31,15 @@ H = np.array([[1, 0, 0, 0, 0, 0],
               [0, 0, 0, 0, 0, 1]], dtype=np.float64)
 
 
-def transition(dt: float) -> np.ndarray:
-    F = np.eye(6)
+H8 = np.zeros((4, 8))
+H8[:, :6] = H
+
+
+def transition(dt: float, size_velocity: bool = False) -> np.ndarray:
+    F = np.eye(8 if size_velocity else 6)
     F[0, 2] = F[1, 3] = dt
+    if size_velocity:
+        F[4, 6] = F[5, 7] = dt
     return F
 
 
@@ -43,6 +54,8 @@ class EKFConfig:
     q_size: float = 0.15     # size random-walk std, box widths / s^(1/2)
     q_min_px: float = 1.0    # floor of the scale used for Q, px
     init_vel_std: float = 3.0  # initial velocity std, box widths / s
+    size_velocity: bool = False  # extension: constant-velocity w, h (state [cx, cy, vx, vy, w, h, vw, vh])
+    q_size_acc: float = 3.0      # with size_velocity: size acceleration std, box widths / s^2 (tuned: 0.1-3)
 
     def measurement_noise(self, w: float) -> np.ndarray:
         sp = max(self.r_pos * w, self.r_min_px)
@@ -53,11 +66,17 @@ class EKFConfig:
         s = max(w, self.q_min_px)
         qa = (self.q_acc * s) ** 2
         qs = (self.q_size * s) ** 2
-        Q = np.zeros((6, 6))
-        blk = qa * np.array([[dt ** 4 / 4, dt ** 3 / 2], [dt ** 3 / 2, dt ** 2]])
+        n = 8 if self.size_velocity else 6
+        Q = np.zeros((n, n))
+        wna = np.array([[dt ** 4 / 4, dt ** 3 / 2], [dt ** 3 / 2, dt ** 2]])  # white-noise acceleration
         for p, v in ((0, 2), (1, 3)):
-            Q[np.ix_([p, v], [p, v])] = blk
-        Q[4, 4] = Q[5, 5] = qs * dt
+            Q[np.ix_([p, v], [p, v])] = qa * wna
+        if self.size_velocity:
+            qsa = (self.q_size_acc * s) ** 2
+            for p, v in ((4, 6), (5, 7)):
+                Q[np.ix_([p, v], [p, v])] = qsa * wna
+        else:
+            Q[4, 4] = Q[5, 5] = qs * dt
         return Q
 
     def to_dict(self) -> dict:
@@ -71,11 +90,13 @@ class BoxEKF:
                  R: np.ndarray | None = None, P0: np.ndarray | None = None):
         z0 = np.asarray(z0, dtype=np.float64)
         self.cfg, self.Q_fixed, self.R_fixed = config, Q, R
-        self.x = np.array([z0[0], z0[1], 0.0, 0.0, z0[2], z0[3]])
+        self.sv = config.size_velocity
+        self.H = H8 if self.sv else H
+        self.x = np.array([z0[0], z0[1], 0.0, 0.0, z0[2], z0[3]] + ([0.0, 0.0] if self.sv else []))
         if P0 is None:
             r = np.diag(self._R())
             v = (config.init_vel_std * max(z0[2], config.q_min_px)) ** 2
-            P0 = np.diag([r[0], r[1], v, v, r[2], r[3]])
+            P0 = np.diag([r[0], r[1], v, v, r[2], r[3]] + ([v / 4, v / 4] if self.sv else []))
         self.P = np.array(P0, dtype=np.float64)
 
     def _R(self) -> np.ndarray:
@@ -85,7 +106,7 @@ class BoxEKF:
         return self.Q_fixed if self.Q_fixed is not None else self.cfg.process_noise(dt, float(self.x[4]))
 
     def predict(self, dt: float) -> np.ndarray:
-        F = transition(dt)
+        F = transition(dt, self.sv)
         Q = self._Q(dt)
         self.x = F @ self.x
         self.P = F @ self.P @ F.T + Q
@@ -93,8 +114,8 @@ class BoxEKF:
 
     def innovation(self, z) -> tuple[np.ndarray, np.ndarray]:
         """(y, S) for a candidate measurement, without changing the state (used for gating)."""
-        y = np.asarray(z, dtype=np.float64) - H @ self.x
-        S = H @ self.P @ H.T + self._R()
+        y = np.asarray(z, dtype=np.float64) - self.H @ self.x
+        S = self.H @ self.P @ self.H.T + self._R()
         return y, S
 
     def mahalanobis2(self, z) -> float:
@@ -103,12 +124,13 @@ class BoxEKF:
 
     def update(self, z) -> np.ndarray:
         R = self._R()
-        y = np.asarray(z, dtype=np.float64) - H @ self.x
-        PHt = self.P @ H.T
-        S = H @ PHt + R
+        Hm = self.H
+        y = np.asarray(z, dtype=np.float64) - Hm @ self.x
+        PHt = self.P @ Hm.T
+        S = Hm @ PHt + R
         K = PHt @ np.linalg.inv(S)
         self.x = self.x + K @ y
-        I_KH = np.eye(6) - K @ H
+        I_KH = np.eye(len(self.x)) - K @ Hm
         self.P = I_KH @ self.P @ I_KH.T + K @ R @ K.T
         return self.x
 

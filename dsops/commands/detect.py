@@ -1,0 +1,144 @@
+"""`dsops detect`: detect, track (EKF) and range drones on an image, a folder, a video or a camera."""
+from __future__ import annotations
+
+from dsops.cli import add_json_flag, emit
+from dsops.core.errors import UsageError
+
+NAME = "detect"
+HELP = "detect, track and range drones on images, folders, videos or a camera"
+DESCRIPTION = """Run a detector (.pt checkpoint, .onnx FP32/INT8, or .rknn on the board) through the shared
+post-processing, filter each target with the paper's EKF, and measure its distance D = W*f/(p*s) from the
+filtered box width with a camera profile. Writes JSON Lines (one line per frame) or CSV (one row per object).
+
+examples:
+  dsops detect clip.mp4 --model runs/adg/best.pt --camera synth --out dets.jsonl --save-video annotated.mp4
+  dsops detect data/frames --model model_int8.onnx --camera cam.yaml --fps 25 --out dets.csv
+  dsops detect 0 --model model.rknn --camera cam.yaml --out live.jsonl       # camera index 0
+"""
+
+
+def parse_widths(items: list[str] | None) -> dict:
+    out = {}
+    for it in items or []:
+        name, sep, val = it.partition("=")
+        if not sep or not name:
+            raise UsageError(f"--width {it!r} is not CLASS=METRES", fix="e.g. --width drone3=0.30 (or drone=none)")
+        if val.strip().lower() in ("none", "unknown", ""):
+            out[name] = None
+            continue
+        try:
+            w = float(val)
+        except ValueError:
+            raise UsageError(f"--width {it!r}: {val!r} is not a number", fix="e.g. --width drone3=0.30") from None
+        if w <= 0:
+            raise UsageError(f"--width {it!r}: the width must be positive metres")
+        out[name] = w
+    return out
+
+
+def add_arguments(p) -> None:
+    p.add_argument("source", help="image, folder of images, video file, or camera index (0, 1, ...)")
+    p.add_argument("--model", required=True, help=".pt checkpoint, .onnx model, or .rknn model (on the board)")
+    p.add_argument("--camera", help="camera profile (built-in name or YAML) for distances; none: no distances")
+    p.add_argument("--width", action="append", metavar="CLASS=M", help="physical width override (repeatable)")
+    p.add_argument("--imgsz", type=int, help="network input size (default: the model's)")
+    p.add_argument("--conf", type=float, default=0.25, help="confidence threshold (default 0.25)")
+    p.add_argument("--iou", type=float, default=0.7, help="NMS IoU threshold (default 0.7)")
+    p.add_argument("--no-track", action="store_true", help="report raw detections (no EKF, no track ids)")
+    p.add_argument("--n-init", type=int, default=3, help="hits before a track is reported (default 3)")
+    p.add_argument("--max-misses", type=int, default=15, help="missed frames a track coasts (default 15)")
+    p.add_argument("--size-velocity", action="store_true",
+                   help="EKF extension: constant-velocity box size (less range lag for approaching drones)")
+    p.add_argument("--fps", type=float, default=30.0, help="frame rate of a folder of images (default 30)")
+    p.add_argument("--out", help="detections file: .jsonl (default) or .csv")
+    p.add_argument("--save-video", help="annotated mp4 (mp4v) of the frames")
+    p.add_argument("--save-images", help="folder for annotated frames (JPEG)")
+    p.add_argument("--max-frames", type=int, help="stop after this many frames")
+    add_json_flag(p)
+
+
+def run(args) -> int:
+    import itertools
+    import time
+    from dataclasses import replace
+    from pathlib import Path
+
+    from tqdm import tqdm
+
+    from dsops.deploy.camera import get_camera
+    from dsops.deploy.detect import DetectConfig, RecordWriter, annotate, detect_stream, open_source
+    from dsops.deploy.ekf import EKFConfig
+    from dsops.deploy.runtime import load_backend
+    from dsops.deploy.tracker import TrackerConfig
+
+    backend = load_backend(args.model, args.imgsz)
+    camera = get_camera(args.camera) if args.camera else None
+    cfg = DetectConfig(conf=args.conf, iou=args.iou, track=not args.no_track,
+                       tracker=replace(TrackerConfig(), n_init=args.n_init, max_misses=args.max_misses,
+                                       ekf=EKFConfig(size_velocity=args.size_velocity)),
+                       camera=camera, widths=parse_widths(args.width))
+    src = open_source(args.source, fps=args.fps)
+    frames = src.frames if args.max_frames is None else itertools.islice(src.frames, args.max_frames)
+    total = src.count if args.max_frames is None else min(src.count or args.max_frames, args.max_frames)
+    writer = RecordWriter(args.out) if args.out else None
+    video = None
+    img_dir = Path(args.save_images) if args.save_images else None
+    if img_dir:
+        img_dir.mkdir(parents=True, exist_ok=True)
+    # keep each frame next to its record for drawing
+    held = {}
+
+    def tap(it):
+        for fr in it:
+            held["rgb"] = fr.rgb
+            yield fr
+
+    n_frames = n_obj = 0
+    with_dist = 0
+    lat = []
+    t_start = time.perf_counter()
+    bar = tqdm(total=total, unit="frame", desc="detect", disable=args.json)
+    ok = False
+    try:
+        for rec in detect_stream(tap(frames), backend, cfg):
+            n_frames += 1
+            n_obj += len(rec.objects)
+            with_dist += sum(o.distance_m is not None for o in rec.objects)
+            lat.append(rec.latency_ms)
+            fps = n_frames / max(time.perf_counter() - t_start, 1e-9)
+            bar.update()
+            bar.set_postfix(fps=f"{fps:.1f}", objects=len(rec.objects))
+            if writer:
+                writer.write(rec)
+            if args.save_video or img_dir:
+                import cv2
+
+                vis = annotate(held["rgb"], rec, fps)
+                if args.save_video:
+                    if video is None:
+                        Path(args.save_video).parent.mkdir(parents=True, exist_ok=True)
+                        video = cv2.VideoWriter(args.save_video, cv2.VideoWriter_fourcc(*"mp4v"), src.fps,
+                                                (rec.width, rec.height))
+                        if not video.isOpened():
+                            raise UsageError("cannot open the video writer", file=args.save_video,
+                                             fix="use an .mp4 path in a writable folder")
+                    video.write(vis)
+                if img_dir:
+                    name = Path(rec.source.replace("#", "_")).stem + ".jpg"
+                    cv2.imwrite(str(img_dir / name), vis)
+        ok = True
+    finally:
+        bar.close()
+        src.close()
+        if writer:
+            writer.close(ok)
+        if video is not None:
+            video.release()
+    wall = time.perf_counter() - t_start
+    doc = {"source": str(args.source), "model": str(args.model), "backend": backend.kind, "frames": n_frames,
+           "objects": n_obj, "with_distance": with_dist, "fps": round(n_frames / max(wall, 1e-9), 2),
+           "latency_ms_mean": round(sum(lat) / len(lat), 2) if lat else None, "out": args.out,
+           "config": cfg.to_dict()}
+    emit(args, doc, f"{n_frames} frames, {n_obj} objects ({with_dist} with a distance) at {doc['fps']} FPS "
+                    f"[{backend.kind}]" + (f"; wrote {args.out}" if args.out else ""))
+    return 0

@@ -1,0 +1,145 @@
+"""The detect loop end to end: sources, tracking + ranging on rendered sequences, JSONL/CSV output, the CLI."""
+from __future__ import annotations
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from dsops.deploy.camera import PROFILES
+from dsops.deploy.detect import DetectConfig, RecordWriter, detect_stream, open_source, read_records
+from dsops.deploy.metrics import mean_relative_error
+from dsops.deploy.runtime import Backend
+from dsops.inference import Detections
+from dsops.synth import SequenceConfig, SynthConfig, read_truth, render_dataset
+
+CAM = PROFILES["synth"].with_size(480, 270)  # 12 mm on a 2.9 um sensor, cropped: f/s = 4138 px
+NAMES = ["drone1", "drone2", "drone3", "drone"]
+
+
+class OracleBackend(Backend):
+    """A test double standing in for a network: the rendered truth boxes plus detector-like noise, keyed by the
+    frame size + frame order, so the tracking/ranging/output path is tested without a trained model."""
+    kind = "oracle"
+
+    def __init__(self, truth, noise=0.03, drop=0.1, seed=0):
+        self.names, self.imgsz = NAMES, (320, 320)
+        self.boxes = [[(o["cls_id"], o["xyxy"]) for o in r["objects"]] for r in truth["images"]]
+        self.rng, self.noise, self.drop, self.i = np.random.default_rng(seed), noise, drop, 0
+
+    def detect(self, rgb, conf=0.25, iou=0.7, max_det=300):
+        objs = self.boxes[self.i]
+        self.i += 1
+        keep = [(c, b) for c, b in objs if self.rng.random() >= self.drop]
+        if not keep:
+            return Detections.empty()
+        xyxy = []
+        for _, (x1, y1, x2, y2) in keep:
+            w = x2 - x1
+            cx, cy = (x1 + x2) / 2 + self.rng.normal(0, self.noise * w), (y1 + y2) / 2 + self.rng.normal(0, self.noise * w)
+            nw, nh = w * (1 + self.rng.normal(0, self.noise)), (y2 - y1) * (1 + self.rng.normal(0, self.noise))
+            xyxy.append([cx - nw / 2, cy - nh / 2, cx + nw / 2, cy + nh / 2])
+        return Detections(np.array(xyxy, np.float32), np.full(len(keep), 0.9, np.float32),
+                          np.array([c for c, _ in keep], np.int64))
+
+
+@pytest.fixture(scope="module")
+def axial_clip(tmp_path_factory):
+    out = tmp_path_factory.mktemp("axial")
+    seq = SequenceConfig(clips=1, frames=90, fps=30.0, trajectory="axial", d0=12.0, d1=40.0, cls="drone1")
+    cfg = SynthConfig(camera=CAM, classes=tuple(NAMES), pose="fixed", elevation_deg=(10, 10), sequence=seq,
+                      seed=7, formats=("yolo",))
+    render_dataset(out, cfg, progress=False)
+    return out
+
+
+def test_tracked_ranging_beats_raw_boxes(axial_clip):
+    truth = read_truth(axial_clip)
+    real = np.array([r["objects"][0]["distance_m"] for r in truth["images"]])
+    results = {}
+    from dsops.deploy.ekf import EKFConfig
+    from dsops.deploy.tracker import TrackerConfig
+
+    # the paper's EKF (random-walk size) and the size-velocity extension
+    variants = {"raw": None, "paper": EKFConfig(), "size_velocity": EKFConfig(size_velocity=True)}
+    for track, ekf in variants.items():
+        src = open_source(axial_clip / "images", fps=30.0)
+        cfg = DetectConfig(track=ekf is not None, camera=CAM, tracker=TrackerConfig(ekf=ekf or EKFConfig()))
+        recs = list(detect_stream(src.frames, OracleBackend(truth, seed=1), cfg))
+        assert [r.time_s for r in recs] == pytest.approx([i / 30 for i in range(90)])
+        pairs = [(real[r.frame], r.objects[0].distance_m) for r in recs if r.objects and r.objects[0].matched]
+        results[track] = mean_relative_error(*zip(*pairs))
+        if ekf is not None:
+            assert {o.track_id for r in recs for o in r.objects} == {1}
+    assert results["raw"] < 0.06              # 3 % box noise -> a few % distance noise
+    # the paper's random-walk size lags this 9 m/s approach: no better than raw here (benchmarks/ranging.py)
+    assert results["paper"] < 1.5 * results["raw"]
+    assert results["size_velocity"] < 0.7 * results["raw"]
+
+
+def test_jsonl_and_csv_outputs(axial_clip, tmp_path):
+    truth = read_truth(axial_clip)
+    src = open_source(axial_clip / "images")
+    recs = list(detect_stream(src.frames, OracleBackend(truth, drop=0.0), DetectConfig(camera=CAM, track=False)))
+    for fmt in ("jsonl", "csv"):
+        w = RecordWriter(tmp_path / f"d.{fmt}")
+        for r in recs:
+            w.write(r)
+        w.close()
+    docs = read_records(tmp_path / "d.jsonl")  # validates against schemas/detections.schema.json
+    assert len(docs) == 90 and docs[0]["objects"][0]["name"] == "drone1"
+    assert docs[0]["objects"][0]["distance_m"] == pytest.approx(12.0, rel=0.15)
+    rows = list(csv.DictReader(open(tmp_path / "d.csv")))
+    assert len(rows) == 90 and rows[0]["track_id"] == "" and float(rows[5]["distance_m"]) > 0
+
+
+def test_video_source_times_and_unknown_width_note(axial_clip, tmp_path):
+    import cv2
+
+    frames = sorted((axial_clip / "images").iterdir())[:20]
+    path = tmp_path / "clip.mp4"
+    vw = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), 25.0, (480, 270))
+    for f in frames:
+        vw.write(cv2.imread(str(f)))
+    vw.release()
+    src = open_source(path)
+    got = list(src.frames)
+    src.close()
+    assert src.kind == "video" and len(got) == 20 and src.fps == pytest.approx(25.0)
+    assert [f.time_s for f in got] == pytest.approx([i / 25 for i in range(20)], abs=1e-3)
+
+    class Generic(Backend):
+        names, imgsz = NAMES, (320, 320)
+
+        def detect(self, rgb, **kw):
+            return Detections(np.array([[10, 10, 50, 30]], np.float32), np.array([0.8], np.float32),
+                              np.array([3], np.int64))
+    rec = next(detect_stream(iter(got), Generic(), DetectConfig(camera=CAM, track=False)))
+    assert rec.objects[0].distance_m is None and "no known physical width" in rec.objects[0].distance_note
+
+
+@pytest.fixture(scope="module")
+def tiny_onnx(tmp_path_factory):
+    """An (untrained) ADG-YOLO exported at 128 px: the real ONNX backend and post-processing path."""
+    from dsops.models import build_model, export_onnx
+
+    path = tmp_path_factory.mktemp("onnx") / "adg128.onnx"
+    export_onnx(build_model("adg-yolo", nc=4).eval(), path, imgsz=128, head="decoded", names=NAMES)
+    return path
+
+
+@pytest.mark.slow
+def test_cli_detect_with_onnx(axial_clip, tiny_onnx, tmp_path, capsys):
+    from dsops.cli import main
+
+    rc = main(["detect", str(axial_clip / "images"), "--model", str(tiny_onnx), "--camera", "synth",
+               "--conf", "0.0", "--max-frames", "6", "--out", str(tmp_path / "d.jsonl"),
+               "--save-images", str(tmp_path / "vis"), "--n-init", "1", "--json"])
+    assert rc == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["frames"] == 6 and doc["backend"] == "onnx"
+    docs = read_records(tmp_path / "d.jsonl")
+    assert len(docs) == 6 and all(o["track_id"] is not None for d in docs for o in d["objects"])
+    assert len(list((tmp_path / "vis").iterdir())) == 6
+    assert main(["detect", str(axial_clip / "images"), "--model", str(tmp_path / "m.tflite")]) == 2
