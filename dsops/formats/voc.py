@@ -173,26 +173,22 @@ def read(layout: Layout, report: Report) -> Iterator[Entry]:
     claimed: set[str] = set()
     for xml_path in iter_files(layout.annotations, SUFFIX):
         rel = layout.rel(xml_path)
-        by_stem = find_image_by_stem(layout.images, xml_path.stem)
+        # LabelImg names the XML after the image; that finds the image even when <filename> is stale or broken
+        by_stem = find_image_by_stem(layout.images, xml_path.stem) or find_image_by_stem(xml_path.parent,
+                                                                                         xml_path.stem)
         parsed = read_file(xml_path, rel, report, image=layout.rel(by_stem) if by_stem else None)
         if parsed is None:
             if by_stem is not None:
                 claimed.add(layout.rel(by_stem))
-                yield Entry(layout.rel(by_stem), rel)
-            else:
-                yield Entry(None, rel)
+            yield Entry(layout.rel(by_stem) if by_stem else None, rel)
             continue
         filename, size, boxes = parsed
-        img = None
-        if filename:
-            img = safe_child(layout.images, filename)
-            if img is None:
-                report("path-escapes-root", rel, f"<filename> {filename!r} points outside the image folder "
-                       f"{layout.rel(layout.images)!r}; it is not followed")
-            elif not img.exists():
-                img = None
-        if img is None:
-            img = by_stem  # LabelImg names the XML after the image; <filename> can be stale after a rename
+        img = _by_filename(filename, layout, xml_path, rel, report)
+        if img is None and by_stem is not None:
+            if filename:
+                report("layout-info", rel, f"<filename> {filename!r} is not found; the image {by_stem.name!r} is "
+                       "matched by the XML's own name")
+            img = by_stem
         if img is None:
             yield Entry(None, rel, boxes, size)
             continue
@@ -202,6 +198,23 @@ def read(layout: Layout, report: Report) -> Iterator[Entry]:
     for img in list_images(layout.images):
         if layout.rel(img) not in claimed:
             yield Entry(layout.rel(img))
+
+
+def _by_filename(filename: str | None, layout: Layout, xml_path: Path, rel: str, report: Report) -> Path | None:
+    """The image named by <filename>, in the image folder or beside the XML; never outside them."""
+    if not filename:
+        return None
+    found = None
+    for folder in dict.fromkeys((layout.images, xml_path.parent)):
+        img = safe_child(folder, filename)
+        if img is None:
+            report("path-escapes-root", rel, f"<filename> {filename!r} points outside {layout.rel(folder) or '.'}; "
+                   "it is not followed")
+            return None
+        if img.exists():
+            found = img
+            break
+    return found
 
 
 # --- dataset writer -----------------------------------------------------------------------------------------

@@ -56,11 +56,14 @@ def truncated(kind: str, data: bytes) -> bool:
     return False
 
 
-def check(path: Path, root: Path, *, decode: bool = True) -> ImageInfo:
+def check(path: Path, roots: Path | tuple[Path, ...], *, decode: bool = True) -> ImageInfo:
+    """``roots``: the folders the image may resolve into (the dataset root and the image folder as given, so a
+    symlinked image folder is fine while a symlink inside it that points elsewhere is not)."""
     info = ImageInfo()
-    if not inside(root, path):
+    roots = (roots,) if isinstance(roots, Path) else roots
+    if not any(inside(r, path) for r in roots):
         info.problems.append(("path-escapes-root", f"the image resolves to {os.path.realpath(path)}, outside the "
-                              f"dataset root {root}; it is not read"))
+                              f"dataset root {roots[0]}; it is not read"))
         return info
     try:
         data = path.read_bytes()

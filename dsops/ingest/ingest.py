@@ -165,7 +165,7 @@ def _hash_or_none(path: Path) -> str | None:
 def _check_images(jobs, decode: bool, workers: int, progress: bool) -> list[images.ImageInfo]:
     def one(job):
         layout, entry = job
-        return images.check(layout.root / entry.image, layout.root, decode=decode)
+        return images.check(layout.root / entry.image, (layout.root, layout.images), decode=decode)
 
     from tqdm import tqdm
 
@@ -173,7 +173,7 @@ def _check_images(jobs, decode: bool, workers: int, progress: bool) -> list[imag
                leave=False)
     out = []
     with ThreadPoolExecutor(max_workers=workers) as pool:
-        for info in pool.map(one, jobs, chunksize=16):
+        for info in pool.map(one, jobs):
             out.append(info)
             bar.update()
     bar.close()

@@ -35,12 +35,13 @@ def validate_manifest(manifest: Manifest, *, decode: bool = True, progress: bool
         path = manifest.image_path(s)
         if not (path.exists() or path.is_symlink()):
             return None
-        return images.check(path, roots[s.source], decode=decode)
+        # the folder holding the image was accepted at ingest; a symlinked file pointing elsewhere is not
+        return images.check(path, (roots[s.source], path.parent), decode=decode)
 
     from tqdm import tqdm
 
     with ThreadPoolExecutor(max_workers=max(1, min(8, os.cpu_count() or 1))) as pool:
-        infos = list(tqdm(pool.map(one, manifest.samples, chunksize=16), total=len(manifest.samples),
+        infos = list(tqdm(pool.map(one, manifest.samples), total=len(manifest.samples),
                           desc="validating", unit="img", disable=not progress or len(manifest.samples) < 500,
                           leave=False))
 

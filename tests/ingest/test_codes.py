@@ -143,6 +143,16 @@ def test_paths_escaping_the_root_are_never_followed(tmp_path, make_image, voc_xm
     assert "outside.jpg" not in {s.image for s in m.samples} and "a.jpg" in accepted(m)
 
 
+def test_a_symlinked_image_folder_given_by_the_user_is_trusted(tmp_path, make_image):
+    make_image(tmp_path / "store" / "a.jpg")
+    (tmp_path / "ds" / "labels").mkdir(parents=True)
+    (tmp_path / "ds" / "labels" / "classes.txt").write_text("drone\n")
+    (tmp_path / "ds" / "labels" / "a.txt").write_text("0 0.5 0.5 0.2 0.2\n")
+    (tmp_path / "ds" / "images").symlink_to(tmp_path / "store", target_is_directory=True)
+    m, r = run({"path": str(tmp_path / "ds" / "labels"), "images": str(tmp_path / "ds" / "images")})
+    assert r.errors == 0 and [s.image for s in m.samples] == ["images/a.jpg"]
+
+
 # --- annotation files ---------------------------------------------------------------------------------------
 def test_annotation_without_image_drops_its_boxes(yolo_ds):
     spec = yolo_ds({"a": "0 0.5 0.5 0.2 0.2"})
