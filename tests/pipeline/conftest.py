@@ -2,28 +2,11 @@
 from __future__ import annotations
 
 import json
-import textwrap
 from pathlib import Path
 
 import pytest
 
-HERE = Path(__file__).parent
-TOY_PIPELINE = """\
-name: toy
-workdir: work
-stages:
-  make:
-    kind: toy_make
-    params: {n: 3}
-  count:
-    kind: toy_count
-    inputs: {items: make.items}
-    params: {scale: 2}
-  report:
-    kind: toy_report
-    inputs: {count: count.count}
-    outputs: {report: reports/report.txt}
-"""
+from pipeline_toys import HERE, TOY_PIPELINE
 
 
 @pytest.fixture
@@ -45,9 +28,4 @@ def toy_stages(monkeypatch):
 def toy_pipeline(tmp_path, toy_stages) -> Path:
     path = tmp_path / "toy.yaml"
     path.write_text(TOY_PIPELINE)
-    return path
-
-
-def write(path: Path, text: str) -> Path:
-    path.write_text(textwrap.dedent(text))
     return path
