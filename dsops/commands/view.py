@@ -1,0 +1,93 @@
+"""`dsops view`: build or refresh the FiftyOne dataset of a manifest and open the App on localhost."""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from dsops.cli import add_json_flag, emit
+
+NAME = "view"
+HELP = "build/refresh the FiftyOne dataset of a manifest (+ predictions, TP/FP/FN) and open the App"
+DESCRIPTION = """\
+Build or refresh a persistent FiftyOne dataset from MANIFEST: images, ground truth, subset/split/group fields,
+validation findings as `issue:<code>` tags. A refresh updates it in place (samples matched by key); tags set in
+the App survive it. Then launch the App on localhost until Ctrl+C (`--no-app`: only build).
+
+The database is FiftyOne's embedded MongoDB in --db-dir (default $DSOPS_FIFTYONE_DB_DIR, else ./.dsops/fiftyone-db).
+
+examples:
+  dsops view data/manifest.jsonl --report data/report.json
+  dsops view data/manifest.jsonl --predictions runs/adg-s --no-app --json
+Tag samples `exclude` / `relabel` in the App, then: dsops tags pull MANIFEST -o NEW_MANIFEST
+"""
+
+
+def add_arguments(p) -> None:
+    p.add_argument("manifest", type=Path, help="manifest .jsonl written by dsops")
+    p.add_argument("--dataset", help="FiftyOne dataset name (default: the manifest's name)")
+    p.add_argument("--db-dir", help="FiftyOne database folder (default: $DSOPS_FIFTYONE_DB_DIR or ./.dsops/fiftyone-db)")
+    p.add_argument("--report", type=Path, help="validation report JSON (its findings become issue:<code> tags)")
+    p.add_argument("--predictions", type=Path, action="append", default=[], metavar="RUN",
+                   help="run folder holding predictions.jsonl (or the file); adds pred_<run> and eval_<run> "
+                        "TP/FP/FN fields; repeatable")
+    p.add_argument("--iou", type=float, default=0.5, help="IoU for TP/FP/FN matching (default 0.5)")
+    p.add_argument("--no-app", action="store_true", help="build the dataset only; do not launch the App")
+    p.add_argument("--port", type=int, default=5151, help="App port on localhost (default 5151)")
+    p.add_argument("--address", default="127.0.0.1", help="App address (default 127.0.0.1: this machine only)")
+    add_json_flag(p)
+
+
+def read_findings(path: Path) -> list[dict]:
+    """The findings of a validation report (`dsops ingest` / `dsops validate`, schemas/validation-report)."""
+    from dsops.curate.jsonfile import read_json
+
+    return read_json(path, "validation-report", missing_fix="pass the report `dsops ingest` wrote")["findings"]
+
+
+def run(args) -> int:
+    from dsops.core.manifest import Manifest
+    from dsops.curate import fiftyone_db
+    from dsops.curate.fiftyone_view import add_predictions, build_dataset
+    from dsops.curate.predictions import read_predictions, predictions_path
+
+    manifest = Manifest.read(args.manifest)
+    findings = read_findings(args.report) if args.report else []
+    runs = [(p, read_predictions(p)) for p in args.predictions]  # check every file before touching the database
+    built = build_dataset(manifest, name=args.dataset, findings=findings, db_dir=args.db_dir)
+    evaluated = [add_predictions(built.dataset, preds, run_name=_run_name(p, predictions_path(p)), iou=args.iou,
+                                 db_dir=args.db_dir) for p, preds in runs]
+    lines = [f"dataset {built.dataset!r}: {built.num_samples} samples (+{built.added} ~{built.updated} "
+             f"-{built.removed} ={built.unchanged}) in {built.seconds:.1f} s; database {built.db['database_dir']} "
+             f"(started in {built.db['start_seconds']:.1f} s)"]
+    for e in evaluated:
+        mAP = f", mAP@[.5:.95] {e.map50_95:.3f}" if e.map50_95 >= 0 else ""
+        lines.append(f"  {e.pred_field}: {e.num_samples} samples, TP {e.tp} FP {e.fp} FN {e.fn}{mAP} "
+                     f"(fields {e.eval_key}_tp/_fp/_fn)")
+    doc = {"dataset": built.to_dict(), "predictions": [e.to_dict() for e in evaluated], "app": None}
+    if args.no_app:
+        emit(args, doc, "\n".join(lines))
+        return 0
+    if not args.json:
+        print("\n".join(lines), flush=True)
+    import fiftyone as fo
+
+    session = fo.launch_app(fo.load_dataset(built.dataset), port=args.port, address=args.address, remote=True,
+                            auto=False)
+    host = "localhost" if args.address in ("127.0.0.1", "localhost") else args.address
+    url = f"http://{host}:{args.port}/datasets/{built.dataset}"
+    doc["app"] = {"url": url, "port": args.port, "address": args.address}
+    # the last line (or the JSON document) means "the App answers now"; scripts and tests wait for it
+    emit(args, doc, f"App: {url}  (Ctrl+C to stop)")
+    sys.stdout.flush()
+    try:
+        session.wait(-1)
+    except KeyboardInterrupt:
+        pass  # Ctrl+C is how the user ends `dsops view`
+    finally:
+        session.close()
+        fiftyone_db.disconnect()
+    return 0
+
+
+def _run_name(arg: Path, file: Path) -> str:
+    return (arg if arg.is_dir() else file.parent).resolve().name

@@ -1,0 +1,1 @@
+"""Curation: deduplication, data cards, and the FiftyOne view with its tag round trip."""

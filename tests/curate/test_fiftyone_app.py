@@ -1,0 +1,164 @@
+"""Browser test: `dsops view` serves the FiftyOne App on localhost and headless Chromium shows every sample.
+
+Drives Debian's /usr/bin/chromium over the DevTools protocol on a pipe (--remote-debugging-pipe: JSON messages ending
+in NUL on fds 3 and 4), so no websocket client or browser download is needed. Records every request the page makes.
+"""
+from __future__ import annotations
+
+import base64
+import fcntl
+import json
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+import uuid
+from pathlib import Path
+from urllib.parse import urlparse
+
+import cv2
+import numpy as np
+import pytest
+
+from dsops.core import Box, Manifest, Sample, Source
+from dsops.core.io import sha256_file
+from dsops.curate import fiftyone_db
+
+CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
+ROOT = Path(__file__).resolve().parents[2]
+CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+                  "--disable-component-update", "--disable-sync", "--no-first-run", "--disable-dev-shm-usage",
+                  "--disable-extensions", "--window-size=1280,900"]
+LOADED_JS = "document.querySelectorAll('[data-cy=looker] canvas[canvas-loaded=true]').length"
+
+pytestmark = [
+    pytest.mark.slow,
+    pytest.mark.skipif(not os.access(CHROMIUM, os.X_OK),
+                       reason="needs Debian's chromium (apt-get install -y chromium) for the App browser test"),
+]
+
+
+class Chromium:
+    """A headless Chromium and one page, over the DevTools protocol on a pipe."""
+
+    def __init__(self, profile: Path):
+        to_r, to_w = os.pipe()
+        from_r, from_w = os.pipe()
+        # fds >= 10 so the shell's `3<&R 4>&W` cannot clobber one with the other
+        r, w = fcntl.fcntl(to_r, fcntl.F_DUPFD, 10), fcntl.fcntl(from_w, fcntl.F_DUPFD, 10)
+        os.close(to_r), os.close(from_w)
+        self.proc = subprocess.Popen(
+            ["bash", "-c", f'exec "$0" "$@" 3<&{r} 4>&{w} {r}<&- {w}>&-', CHROMIUM, *CHROMIUM_FLAGS,
+             "--remote-debugging-pipe", f"--user-data-dir={profile}", "about:blank"],
+            pass_fds=(r, w), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        os.close(r), os.close(w)
+        self.tx, self.rx = os.fdopen(to_w, "wb", buffering=0), os.fdopen(from_r, "rb", buffering=0)
+        self.buf, self.next_id, self.events = b"", 0, []
+        target = self.call("Target.createTarget", url="about:blank")["targetId"]
+        self.session = self.call("Target.attachToTarget", targetId=target, flatten=True)["sessionId"]
+
+    def call(self, method: str, session: bool = False, **params) -> dict:
+        self.next_id += 1
+        msg = {"id": self.next_id, "method": method, "params": params}
+        if session:
+            msg["sessionId"] = self.session
+        self.tx.write(json.dumps(msg).encode() + b"\0")
+        while True:
+            reply = self._read()
+            if reply.get("id") == self.next_id:
+                if "error" in reply:
+                    raise RuntimeError(f"{method}: {reply['error']}")
+                return reply["result"]
+            if "method" in reply:
+                self.events.append(reply)
+
+    def _read(self) -> dict:
+        while b"\0" not in self.buf:
+            chunk = self.rx.read(1 << 16)
+            if not chunk:
+                raise RuntimeError("chromium closed the DevTools pipe")
+            self.buf += chunk
+        msg, self.buf = self.buf.split(b"\0", 1)
+        return json.loads(msg)
+
+    def evaluate(self, expression: str):
+        return self.call("Runtime.evaluate", session=True, expression=expression, returnByValue=True)["result"].get(
+            "value")
+
+    def requested_urls(self) -> list[str]:
+        return [e["params"]["request"]["url"] for e in self.events if e["method"] == "Network.requestWillBeSent"]
+
+    def close(self) -> None:
+        try:
+            self.call("Browser.close")
+        except RuntimeError:  # the browser may close the pipe before it answers
+            pass
+        self.proc.wait(timeout=30)
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _manifest(root: Path, n: int) -> Manifest:
+    root.mkdir(parents=True)
+    samples = []
+    for i in range(n):
+        img = np.zeros((240, 320, 3), np.uint8)
+        img[:] = (40 + 30 * i, 90, 40)
+        cv2.circle(img, (80 + 30 * i, 120), 30, (230, 230, 230), -1)
+        cv2.imwrite(str(root / f"frame{i}.jpg"), img)
+        samples.append(Sample(f"frame{i}.jpg", sha256_file(root / f"frame{i}.jpg"), 320, 240,
+                              (Box(0, 45 + 30 * i, 85, 115 + 30 * i, 155),), "cam", None, split="val"))
+    return Manifest("app-test", ["drone"], [Source("cam", str(root), "yolo", "custom")], samples)
+
+
+def test_app_shows_every_sample_and_stays_local(tmp_path):
+    import fiftyone as fo
+
+    fiftyone_db.connect()  # this process owns the database; `dsops view` attaches to it
+    n, name, port = 5, f"dsops-test-app-{uuid.uuid4().hex[:8]}", _free_port()
+    manifest = tmp_path / "m.jsonl"
+    _manifest(tmp_path / "src", n).write(manifest)
+    view = subprocess.Popen([sys.executable, "-m", "dsops.cli", "view", str(manifest), "--dataset", name,
+                             "--port", str(port)], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True)
+    browser = None
+    try:
+        log = []
+        for line in view.stdout:  # the command prints "App: URL" once the server answers
+            log.append(line)
+            if line.startswith("App: "):
+                break
+        else:
+            pytest.fail("dsops view exited before serving the App:\n" + "".join(log))
+        assert len(fo.load_dataset(name)) == n
+        browser = Chromium(tmp_path / "chromium-profile")
+        browser.call("Network.enable", session=True)
+        browser.call("Page.navigate", session=True, url=f"http://localhost:{port}/datasets/{name}")
+        deadline, shown = time.monotonic() + 90, 0
+        while time.monotonic() < deadline and shown < n:
+            time.sleep(0.5)
+            shown = browser.evaluate(LOADED_JS) or 0
+        png = base64.b64decode(browser.call("Page.captureScreenshot", session=True, format="png")["data"])
+        (tmp_path / "app.png").write_bytes(png)
+        assert shown == n, f"the App showed {shown} of {n} samples (screenshot: {tmp_path / 'app.png'})"
+        assert browser.evaluate("document.title") == "FiftyOne"
+        hosts = {urlparse(u).hostname for u in browser.requested_urls() if u.startswith("http")}
+        # the App's stylesheet links Google Fonts (a font request, not tracking); nothing else leaves the machine
+        assert hosts - {"localhost", "127.0.0.1", "fonts.googleapis.com", "fonts.gstatic.com"} == set()
+    finally:
+        if browser is not None:
+            browser.close()
+        view.send_signal(signal.SIGINT)  # Ctrl+C: how a user ends `dsops view`
+        try:
+            assert view.wait(timeout=60) == 0
+        finally:
+            view.kill() if view.poll() is None else None
+            if fo.dataset_exists(name):
+                fo.delete_dataset(name)
