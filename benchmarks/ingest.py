@@ -63,6 +63,22 @@ def main() -> int:
         assert r.balanced and r.images_seen == len(m.samples)
         rows[label] = (r.images_seen, dt)
 
+    # the ceiling for full validation: cv2.imdecode alone of the same (pre-read) bytes, in the same thread count
+    from concurrent.futures import ThreadPoolExecutor
+
+    import cv2
+    import numpy as np
+
+    datas = [p.read_bytes() for p in sorted((dn / "images").iterdir())]
+    flags = cv2.IMREAD_COLOR | cv2.IMREAD_IGNORE_ORIENTATION
+
+    def decode_all():
+        with ThreadPoolExecutor(max_workers=min(8, os.cpu_count() or 1)) as pool:
+            return sum(1 for _ in pool.map(lambda b: cv2.imdecode(np.frombuffer(b, np.uint8), flags), datas))
+
+    dt, n = best(decode_all, args.repeat)
+    rows["cv2.imdecode alone (bytes already in memory)"] = (n, dt)
+
     d = yolov5_layout(dn)
     import fiftyone as fo
     import fiftyone.utils.yolo as fouy

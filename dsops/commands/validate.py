@@ -20,10 +20,17 @@ def add_arguments(p) -> None:
 
     add_source_arguments(p)
     p.add_argument("--report", help="write the full report (JSON, schemas/validation-report.schema.json)")
+    p.add_argument("--codes", action="store_true", help="list every validation code with its severity and exit")
     add_json_flag(p)
 
 
 def run(args) -> int:
+    if args.codes:
+        from dsops.ingest.codes import CODES
+
+        emit(args, {k: {"severity": c.severity.value, "meaning": c.meaning, "fix": c.fix} for k, c in CODES.items()},
+             "\n".join(f"{c.severity.value:<8} {k:<26} {c.meaning}" for k, c in CODES.items()))
+        return 0
     from dsops.ingest import run as run_ingest
     from dsops.ingest.validate import validate_manifest
 
