@@ -313,8 +313,10 @@ def _box(rb: RawBox, i: int, W, H, config: IngestConfig, classes: list[str], kep
     clipped = False
     if out_x > 0 or out_y > 0:
         if out_x > tol_x or out_y > tol_y:
+            pixels = rb.normalized and max(abs(rb.x1), abs(rb.y1), abs(rb.x2), abs(rb.y2)) > 2
             rep("box-outside-image", file, f"box {i} ({x1:.1f}, {y1:.1f}, {x2:.1f}, {y2:.1f}) lies outside the "
-                f"{W}x{H} image by {max(out_x, out_y):.1f} px (tolerance {tol_x:.1f}x{tol_y:.1f} px)", **where)
+                f"{W}x{H} image by {max(out_x, out_y):.1f} px (tolerance {tol_x:.1f}x{tol_y:.1f} px)", **where,
+                fix=PIXELS_FIX if pixels else None)
             return "box-outside-image", None, False
         x1, y1, x2, y2 = max(x1, 0.0), max(y1, 0.0), min(x2, float(W)), min(y2, float(H))
         rep("box-clipped", file, f"box {i} stuck out of the {W}x{H} image by {max(out_x, out_y):.3g} px; clipped",
@@ -325,6 +327,10 @@ def _box(rb: RawBox, i: int, W, H, config: IngestConfig, classes: list[str], kep
         rep("box-duplicate", file, f"box {i} repeats an earlier box of class {label!r}; the copy is dropped", **where)
         return "box-duplicate", None, False
     return None, box, clipped
+
+
+PIXELS_FIX = ("YOLO values are fractions of the image size, but these look like pixels: divide cx and w by the "
+              "image width, cy and h by its height")
 
 
 def _flag_duplicates(samples: list[Sample], report: Report) -> None:

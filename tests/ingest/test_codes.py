@@ -317,6 +317,12 @@ def test_box_geometry(yolo_ds):
     assert dropped == [("images/two.jpg", 1, "image-quarantined"), ("images/two.jpg", 2, "box-degenerate")]
 
 
+def test_pixel_values_in_a_yolo_file_get_a_fix_that_says_so(yolo_ds):
+    m, r = run(yolo_ds({"px": "0 32 24 10 10"}))
+    f = expect(r, "box-outside-image", image="images/px.jpg", quarantined=True)
+    assert "look like pixels" in f.fix
+
+
 def test_image_quarantined_is_the_reason_for_the_other_boxes(yolo_ds):
     m, r = run(yolo_ds({"two": "0 0.5 0.5 0.2 0.2\n0 1.5 0.5 0.2 0.2"}))
     assert [d.reason for d in r.dropped] == ["image-quarantined", "box-outside-image"]
