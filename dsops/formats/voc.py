@@ -2,7 +2,9 @@
 
 LabelImg 1.8.6 (libs/pascal_voc_io.py) builds the tree with ElementTree, re-serializes it with lxml's pretty
 printer and swaps every two spaces for a tab; coordinates are integers (``int()`` of the drawn corner, xmin/ymin
-clamped to >= 1) and ``truncated`` is derived from them. ``write_file`` reproduces those bytes without lxml.
+clamped to >= 1) and ``truncated`` is derived from them. ``write_file`` reproduces those bytes without lxml,
+except that LabelImg's blanket "two spaces -> tab" replacement is applied to the indentation only (LabelImg also
+turns a double space inside a file or class name into a tab, which would corrupt the name).
 The ``path`` element is the annotator's absolute path and is never followed: the image is found by ``filename``
 inside the image folder (or by the XML's own stem).
 """
@@ -50,8 +52,10 @@ def labelimg_truncated(xyxy: tuple[int, int, int, int], width: int, height: int)
 def to_bytes(*, filename: str, width: int, height: int, boxes: Iterable[Box], classes: Sequence[str], depth: int = 3,
              folder: str = "", path: str | None = None, verified: bool = False, database: str = "Unknown",
              truncated: str = "labelimg") -> bytes:
-    """The XML LabelImg 1.8.6 writes for these boxes. ``truncated="box"`` keeps each Box's own flag instead of
-    LabelImg's edge rule (lossless manifest round trips of files from other tools)."""
+    """The XML LabelImg 1.8.6 writes for these boxes. ``truncated``: "labelimg" applies LabelImg's edge rule
+    (byte-exact LabelImg output), "box" writes each Box's own flag, "either" marks a box truncated when its flag
+    or the edge rule says so (the dataset writer: LabelImg's files come back unchanged, other tools' flags are
+    kept)."""
     out = ['<annotation verified="yes">\n' if verified else "<annotation>\n",
            _el(1, "folder", folder), _el(1, "filename", filename)]
     if path is not None:
@@ -61,7 +65,8 @@ def to_bytes(*, filename: str, width: int, height: int, boxes: Iterable[Box], cl
             "\t</size>\n", _el(1, "segmented", 0)]
     for b in boxes:
         xyxy = labelimg_bndbox(b)
-        trunc = labelimg_truncated(xyxy, width, height) if truncated == "labelimg" else b.truncated
+        rule = labelimg_truncated(xyxy, width, height)
+        trunc = {"labelimg": rule, "box": b.truncated, "either": rule or b.truncated}[truncated]
         out += ["\t<object>\n", _el(2, "name", classes[b.cls]), _el(2, "pose", "Unspecified"),
                 _el(2, "truncated", int(trunc)), _el(2, "difficult", int(b.difficult)), "\t\t<bndbox>\n"]
         out += [_el(3, tag, v) for tag, v in zip(("xmin", "ymin", "xmax", "ymax"), xyxy)]
@@ -227,6 +232,6 @@ def write(manifest, out_dir: str | os.PathLike, *, samples=None, images: str = "
     def annotate(s, rel, dst):
         write_file(out / "Annotations" / Path(rel).with_suffix(SUFFIX), filename=dst.name, width=s.width,
                    height=s.height, depth=image_depth(dst), boxes=s.boxes, classes=manifest.classes,
-                   folder=dst.parent.name, path=str(dst.resolve()), truncated="box")
+                   folder=dst.parent.name, path=str(dst.resolve()), truncated="either")
 
     return write_per_image(manifest, out, samples, images, annotate)

@@ -64,8 +64,9 @@ def test_writer_then_reader_gives_the_same_dataset(fmt, manifest, tmp_path):
         for a, b in zip(s.boxes, g.boxes):
             expect = formats.voc.labelimg_bndbox(a) if fmt == "voc" else a.xyxy
             assert max(abs(x - y) for x, y in zip(expect, b.xyxy)) <= TOLERANCE_PX[fmt]
-            if fmt == "voc":
-                assert (a.difficult, a.truncated) == (b.difficult, b.truncated)
+            if fmt == "voc":  # flags kept; an edge box is 'truncated' the way LabelImg marks it
+                edge = formats.voc.labelimg_truncated(formats.voc.labelimg_bndbox(a), s.width, s.height)
+                assert (a.difficult, a.truncated or edge) == (b.difficult, b.truncated)
         if fmt == "ultralytics":
             assert g.split == s.split
     # background images stay background, with or without their (empty) annotation file
