@@ -65,6 +65,9 @@ CODES: dict[str, Code] = {
     "voc-bad-flag": Code(W, "<difficult>/<truncated> is not 0 or 1; read as 0", "write 0 or 1"),
     "createml-malformed": Code(E, "the CreateML JSON does not have the expected structure",
                                "a list of {image, annotations: [{label, coordinates: {x, y, width, height}}]}"),
+    "source-without-annotations": Code(W, "a source with images but not one annotation file: every image is "
+                                          "counted as background", "check that the path points at the annotation "
+                                          "folder (and --images at the images)"),
     "layout-info": Code(I, "how the layout was interpreted (e.g. a foreign absolute path resolved by name)", ""),
     "list-entry-unresolved": Code(E, "a list-file entry names an image that is not under the given root",
                                   "pass the folder that holds the images as the root, or fix the list"),

@@ -73,6 +73,11 @@ def check(path: Path, roots: Path | tuple[Path, ...], *, decode: bool = True) ->
     info.sha256 = hashlib.sha256(data).hexdigest()
     kind = sniff(data[:16])
     ext_kind = _EXT_KIND.get(path.suffix.lower())
+    if kind is None and ext_kind in ACCEPTED:
+        # named like a JPEG/PNG/BMP but with no such header: a broken file, not an exotic format
+        what = "the file is empty" if not data else f"the first bytes {data[:8].hex(' ')} are no image header"
+        info.problems.append(("image-corrupt", f"{what} ({len(data)} bytes)"))
+        return info
     if kind not in ACCEPTED:
         what = kind.upper() if kind else "unrecognised content"
         info.problems.append(("image-unsupported-type", f"{what} ({path.suffix or 'no extension'}); dsops reads "
@@ -90,8 +95,10 @@ def check(path: Path, roots: Path | tuple[Path, ...], *, decode: bool = True) ->
     try:
         with Image.open(io.BytesIO(data)) as im:
             info.width, info.height = im.size
-            if kind == "jpeg":
-                info.orientation = int(im.getexif().get(0x0112, 1) or 1)
+            info.orientation = int(im.getexif().get(0x0112, 1) or 1)
+    except Image.DecompressionBombError as e:
+        info.problems.append(("image-corrupt", f"refused as a decompression bomb: {e}"))
+        return info
     except (UnidentifiedImageError, OSError, SyntaxError, ValueError) as e:
         info.problems.append(("image-corrupt", f"the header does not parse: {e}"))
         return info

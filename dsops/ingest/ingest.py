@@ -77,8 +77,11 @@ def _resolve(spec: SourceSpec) -> tuple[str, Layout]:
     if not path.exists():
         raise UsageError("source not found", file=spec.path, fix="check the path (a folder, data.yaml, list or JSON)")
     fmt = formats.detect(path) if spec.format == "auto" else spec.format
-    mod = formats.get(fmt)
-    return fmt, mod.layout(path, spec.images, spec.classes, spec.labels)
+    layout = formats.get(fmt).layout(path, spec.images, spec.classes, spec.labels)
+    if not layout.images.is_dir():
+        raise UsageError("image folder not found", file=str(layout.images),
+                         fix="pass --images with the folder that holds the images")
+    return fmt, layout
 
 
 class _Collector:
@@ -120,6 +123,12 @@ def run(config: IngestConfig, *, progress: bool = True) -> tuple[Manifest, Repor
         declared = mod.classes(layout) if hasattr(mod, "classes") else None
         entries = _claim_once(list(mod.read(layout, report_fn)), source_name=src_name, rep=report_fn,
                               report=report)
+        if not entries:
+            raise UsageError(f"no images and no annotations found for this {fmt} source", file=spec.path,
+                             fix="point at the annotation folder or file, and --images at the images")
+        if not any(e.annotation for e in entries):
+            report_fn("source-without-annotations", layout.rel(layout.annotations) or ".",
+                      f"{len(entries)} images but no {fmt} annotation file in {layout.annotations}")
         ann_files = sorted({e.annotation for e in entries if e.annotation})
         ann_hash = sha256_json([[a, _hash_or_none(layout.root / a)] for a in ann_files])
         source = Source(src_name, str(layout.root), fmt, spec.subset, ann_hash)

@@ -61,6 +61,15 @@ def test_corrupt_images(yolo_ds, tmp_path):
     assert r.counts()["boxes"]["dropped_by_reason"] == {"image-quarantined": 1}
 
 
+def test_empty_or_headerless_image_is_corrupt_not_exotic(yolo_ds):
+    spec = yolo_ds({"ok": None})
+    (Path(spec["images"]) / "empty.jpg").write_bytes(b"")
+    (Path(spec["images"]) / "text.png").write_bytes(b"not an image at all")
+    m, r = run(spec)
+    assert "empty" in expect(r, "image-corrupt", image="images/empty.jpg", quarantined=True).message
+    expect(r, "image-corrupt", image="images/text.png", quarantined=True)
+
+
 def test_truncated_jpeg(yolo_ds):
     spec = yolo_ds({"cut": "0 0.5 0.5 0.2 0.2"})
     p = Path(spec["images"]) / "cut.jpg"
@@ -113,6 +122,15 @@ def test_background_images_are_counted(yolo_ds):
     assert r.background == 2 and len(m.samples) == 3
     assert accepted(m)["images/none.jpg"].annotation is None
     assert accepted(m)["images/empty.jpg"].annotation == "labels/empty.txt"
+
+
+def test_a_source_without_any_annotation_file_is_flagged(tmp_path, make_image):
+    make_image(tmp_path / "images" / "a.jpg")
+    (tmp_path / "labels").mkdir()
+    (tmp_path / "labels" / "classes.txt").write_text("drone\n")
+    m, r = run({"path": str(tmp_path / "labels"), "format": "yolo", "images": str(tmp_path / "images")})
+    expect(r, "source-without-annotations")
+    assert r.background == 1
 
 
 def test_unreadable_image(yolo_ds):

@@ -111,3 +111,10 @@ def test_cli_ingest_validate_convert(two_sources, tmp_path, capsys):
     assert main(["validate", str(out)]) == 1
     assert "image-changed" in capsys.readouterr().out
     assert main(["ingest", "--config", str(tmp_path / "nope.yaml"), "-o", str(out)]) == 2
+
+
+def test_report_schema_lists_exactly_the_codes():
+    schema = json.loads((Path(__file__).resolve().parents[2] / "schemas" / "validation-report.schema.json").read_text())
+    from dsops.ingest import CODES
+
+    assert schema["$defs"]["finding"]["properties"]["code"]["enum"] == sorted(CODES)
