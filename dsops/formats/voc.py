@@ -38,9 +38,12 @@ def _el(depth: int, tag: str, text) -> str:
     return f"{pad}<{tag}>{_esc(text)}</{tag}>\n" if text else f"{pad}<{tag}/>\n"
 
 
-def labelimg_bndbox(box: Box) -> tuple[int, int, int, int]:
-    """LabelFile.convert_points_to_bnd_box: xmin/ymin clamped to >= 1, then every corner truncated by int()."""
-    return int(max(box.x1, 1)), int(max(box.y1, 1)), int(box.x2), int(box.y2)
+def labelimg_bndbox(box: Box, rounding: str = "int") -> tuple[int, int, int, int]:
+    """LabelFile.convert_points_to_bnd_box: xmin/ymin clamped to >= 1, then every corner truncated by int().
+    ``rounding="nearest"`` rounds instead of truncating (for float boxes from other formats: half a pixel of
+    error at most, where int() loses up to one)."""
+    r = int if rounding == "int" else (lambda v: int(math.floor(v + 0.5)))
+    return r(max(box.x1, 1)), r(max(box.y1, 1)), r(box.x2), r(box.y2)
 
 
 def labelimg_truncated(xyxy: tuple[int, int, int, int], width: int, height: int) -> bool:
@@ -51,11 +54,11 @@ def labelimg_truncated(xyxy: tuple[int, int, int, int], width: int, height: int)
 
 def to_bytes(*, filename: str, width: int, height: int, boxes: Iterable[Box], classes: Sequence[str], depth: int = 3,
              folder: str = "", path: str | None = None, verified: bool = False, database: str = "Unknown",
-             truncated: str = "labelimg") -> bytes:
+             truncated: str = "labelimg", rounding: str = "int") -> bytes:
     """The XML LabelImg 1.8.6 writes for these boxes. ``truncated``: "labelimg" applies LabelImg's edge rule
     (byte-exact LabelImg output), "box" writes each Box's own flag, "either" marks a box truncated when its flag
     or the edge rule says so (the dataset writer: LabelImg's files come back unchanged, other tools' flags are
-    kept)."""
+    kept). ``rounding``: see ``labelimg_bndbox``."""
     out = ['<annotation verified="yes">\n' if verified else "<annotation>\n",
            _el(1, "folder", folder), _el(1, "filename", filename)]
     if path is not None:
@@ -64,7 +67,7 @@ def to_bytes(*, filename: str, width: int, height: int, boxes: Iterable[Box], cl
             "\t<size>\n", _el(2, "width", int(width)), _el(2, "height", int(height)), _el(2, "depth", int(depth)),
             "\t</size>\n", _el(1, "segmented", 0)]
     for b in boxes:
-        xyxy = labelimg_bndbox(b)
+        xyxy = labelimg_bndbox(b, rounding)
         rule = labelimg_truncated(xyxy, width, height)
         trunc = {"labelimg": rule, "box": b.truncated, "either": rule or b.truncated}[truncated]
         out += ["\t<object>\n", _el(2, "name", classes[b.cls]), _el(2, "pose", "Unspecified"),
@@ -224,7 +227,8 @@ def _by_filename(filename: str | None, layout: Layout, xml_path: Path, rel: str,
 
 # --- dataset writer -----------------------------------------------------------------------------------------
 def write(manifest, out_dir: str | os.PathLike, *, samples=None, images: str = "copy") -> dict:
-    """images/ and Annotations/ as LabelImg writes them (one XML per image, ``path`` = the written image)."""
+    """images/ and Annotations/ as LabelImg writes them (one XML per image, ``path`` = the written image);
+    float corners are rounded to the nearest integer (LabelImg's own int() would shift them by up to a pixel)."""
     from dsops.formats.export import image_depth, write_per_image
 
     out = Path(out_dir)
@@ -232,6 +236,6 @@ def write(manifest, out_dir: str | os.PathLike, *, samples=None, images: str = "
     def annotate(s, rel, dst):
         write_file(out / "Annotations" / Path(rel).with_suffix(SUFFIX), filename=dst.name, width=s.width,
                    height=s.height, depth=image_depth(dst), boxes=s.boxes, classes=manifest.classes,
-                   folder=dst.parent.name, path=str(dst.resolve()), truncated="either")
+                   folder=dst.parent.name, path=os.path.abspath(dst), truncated="either", rounding="nearest")
 
     return write_per_image(manifest, out, samples, images, annotate)

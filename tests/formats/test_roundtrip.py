@@ -39,8 +39,8 @@ READ_BACK = {  # how each written layout is read again
     "createml": lambda out: SourceSpec(str(out / "annotations"), "createml", images=str(out / "images")),
     "coco": lambda out: SourceSpec(str(out / "annotations.json"), "coco"),
 }
-# LabelImg's VOC stores integers (int(), min clamped to 1); YOLO lines keep 6 decimals of the normalized values
-TOLERANCE_PX = {"ultralytics": 80 * 5e-7, "yolo": 80 * 5e-7, "voc": 1.0, "createml": 1e-9, "coco": 1e-9}
+# VOC stores integers (rounded, min clamped to 1 as LabelImg does); YOLO keeps 6 decimals of normalized values
+TOLERANCE_PX = {"ultralytics": 80 * 5e-7, "yolo": 80 * 5e-7, "voc": 0, "createml": 1e-9, "coco": 1e-9}
 
 
 @pytest.mark.parametrize("fmt", formats.WRITERS)
@@ -62,10 +62,10 @@ def test_writer_then_reader_gives_the_same_dataset(fmt, manifest, tmp_path):
         assert g.sha256 == s.sha256 and (g.width, g.height) == (s.width, s.height)
         assert [back.classes[b.cls] for b in g.boxes] == [CLASSES[b.cls] for b in s.boxes]
         for a, b in zip(s.boxes, g.boxes):
-            expect = formats.voc.labelimg_bndbox(a) if fmt == "voc" else a.xyxy
+            expect = formats.voc.labelimg_bndbox(a, "nearest") if fmt == "voc" else a.xyxy
             assert max(abs(x - y) for x, y in zip(expect, b.xyxy)) <= TOLERANCE_PX[fmt]
             if fmt == "voc":  # flags kept; an edge box is 'truncated' the way LabelImg marks it
-                edge = formats.voc.labelimg_truncated(formats.voc.labelimg_bndbox(a), s.width, s.height)
+                edge = formats.voc.labelimg_truncated(formats.voc.labelimg_bndbox(a, "nearest"), s.width, s.height)
                 assert (a.difficult, a.truncated or edge) == (b.difficult, b.truncated)
         if fmt == "ultralytics":
             assert g.split == s.split
