@@ -194,8 +194,7 @@ def _place(cfg: SynthConfig, rng: np.random.Generator, cls: str, placed: list):
         if any(_iou(box, b) > 0.05 for b in placed):
             continue
         k = cam.focal_px / Z
-        pos = (du / k, dv / k, Z)
-        return model, pose, pos, project(model, pose, cam, pos, light)
+        return model, pose, (du / k, dv / k, Z), p0.shifted(du, dv)
     return None
 
 
@@ -262,8 +261,9 @@ def _trajectory(seq: SequenceConfig, cam: Camera, rng: np.random.Generator, widt
     return np.stack([u * Z / cam.focal_px, v * Z / cam.focal_px, Z], 1)
 
 
-def render_clip(cfg: SynthConfig, clip: int):
-    """Yield (frame index, time s, uint8 RGB, objects) for one clip: static background, one moving drone."""
+def render_clip(cfg: SynthConfig, clip: int, *, draw: bool = True):
+    """Yield (frame index, time s, uint8 RGB, objects, background kind) for one clip: static background, one
+    moving drone. ``draw=False`` skips the pixels (image None) and yields the same truth, for truth-only work."""
     seq = cfg.sequence
     rng = np.random.default_rng([cfg.seed, 1, clip])
     cam = cfg.camera
@@ -281,8 +281,9 @@ def render_clip(cfg: SynthConfig, clip: int):
         t = f / seq.fps
         pose = replace(base_pose, yaw_deg=(base_pose.yaw_deg + yaw_rate * t) % 360)
         proj = project(model, pose, cam, tuple(pos), light)
-        img = bg.copy()
-        composite(img, proj, haze, bg[cam.height // 2, cam.width // 2])
+        if draw:
+            img = bg.copy()
+            composite(img, proj, haze, bg[cam.height // 2, cam.width // 2])
         x1, y1, x2, y2 = proj.box
         objs = []
         if x2 > 0 and y2 > 0 and x1 < cam.width and y1 < cam.height:
@@ -291,7 +292,8 @@ def render_clip(cfg: SynthConfig, clip: int):
             if not inside:
                 o = replace(o, box=replace(o.box.clipped(cam.width, cam.height), truncated=True))
             objs.append(o)
-        yield f, t, finish(img, frng, blur_max=fx.blur_max, noise_max=cfg.noise_max, motion_blur_p=0.0), objs, kind
+        frame = finish(img, frng, blur_max=fx.blur_max, noise_max=cfg.noise_max, motion_blur_p=0.0) if draw else None
+        yield f, t, frame, objs, kind
 
 
 # --- writing -------------------------------------------------------------------------------------------------

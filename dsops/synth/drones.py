@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cached_property, lru_cache
 
 import numpy as np
 
@@ -37,6 +37,13 @@ class DroneModel:
     cls: str
     width_m: float              # physical width = x extent in the reference pose
     parts: tuple[Part, ...]
+
+    @cached_property
+    def stacked(self) -> tuple[np.ndarray, tuple[tuple[int, int], ...]]:
+        """All part vertices in one (N, 3) array and each part's [start, end) rows: one matmul per pose."""
+        ends = np.cumsum([len(p.points) for p in self.parts])
+        starts = np.concatenate([[0], ends[:-1]])
+        return np.concatenate([p.points for p in self.parts]), tuple(zip(starts.tolist(), ends.tolist()))
 
 
 # --- primitives ----------------------------------------------------------------------------------------------

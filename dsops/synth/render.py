@@ -37,6 +37,13 @@ class Projection:
     alphas: tuple[float, ...]
     box: tuple[float, float, float, float]  # tight extent x1, y1, x2, y2 (continuous pixels)
 
+    def shifted(self, du: float, dv: float) -> "Projection":
+        """The same object moved by (du, dv) px: under weak perspective a lateral move is a pure translation."""
+        d = np.array([du, dv])
+        x1, y1, x2, y2 = self.box
+        return Projection(tuple(p + d for p in self.polygons), self.colors, self.alphas,
+                          (x1 + du, y1 + dv, x2 + du, y2 + dv))
+
 
 def project(model: DroneModel, pose: Pose, camera: Camera, position: tuple[float, float, float],
             light: float = 1.0) -> Projection:
@@ -47,19 +54,23 @@ def project(model: DroneModel, pose: Pose, camera: Camera, position: tuple[float
     R = rotation(pose.yaw_deg, pose.roll_deg, pose.elevation_deg)
     k = camera.focal_px / Z
     cx, cy = camera.principal_point
+    pts, bounds = model.stacked
+    P = pts @ R.T                                    # (N, 3) all vertices after pose
+    uv = np.empty((len(P), 2))
+    uv[:, 0] = cx + k * (X + P[:, 0])
+    uv[:, 1] = cy + k * (Y - P[:, 2])
+    uv32 = uv.astype(np.float32)
+    cos_e = math.cos(math.radians(pose.elevation_deg))
     items = []
-    for part in model.parts:
-        p = part.points @ R.T                        # (N, 3) body frame after pose
-        uv = np.stack([cx + k * (X + p[:, 0]), cy + k * (Y - p[:, 2])], 1)
-        hull = cv2.convexHull(uv.astype(np.float32)).reshape(-1, 2).astype(np.float64)
+    for part, (a, b) in zip(model.parts, bounds):
+        hull = cv2.convexHull(uv32[a:b]).reshape(-1, 2).astype(np.float64)
         # Lighting: parts whose top faces the sky are lit, the underside is darker (elevation shows it).
-        depth = float(p[:, 1].mean())
-        shade = light * (0.85 + 0.25 * math.cos(math.radians(pose.elevation_deg)) * (1 if p[:, 2].mean() > 0 else -0.4))
+        shade = light * (0.85 + 0.25 * cos_e * (1 if P[a:b, 2].mean() > 0 else -0.4))
         color = tuple(float(min(1.0, c * shade)) for c in part.color)
-        items.append((depth, hull, color, part.alpha, uv))
+        items.append((float(P[a:b, 1].mean()), hull, color, part.alpha))
     items.sort(key=lambda t: -t[0])                  # far first
-    allv = np.concatenate([t[4] for t in items])
-    box = (float(allv[:, 0].min()), float(allv[:, 1].min()), float(allv[:, 0].max()), float(allv[:, 1].max()))
+    lo, hi = uv.min(0), uv.max(0)
+    box = (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]))
     return Projection(tuple(t[1] for t in items), tuple(t[2] for t in items), tuple(t[3] for t in items), box)
 
 
@@ -123,14 +134,12 @@ def finish(img: np.ndarray, rng: np.random.Generator, *, blur_max: float, noise_
         k = np.zeros((n, n), np.float32)
         cv2.line(k, (0, int(rng.integers(n))), (n - 1, int(rng.integers(n))), 1.0, 1)
         img = cv2.filter2D(img, -1, k / k.sum())
-    out = img * 255.0
     if noise_max > 0:
         sigma = float(rng.uniform(0, noise_max))
         if sigma > 0.2:
-            out += _noise_window(rng, out.shape) * sigma
-    # saturating round to uint8; values below 0 (dark pixel + negative noise) reflect, which for sensor noise
-    # is as plausible as clipping and 10x cheaper than np.clip
-    return cv2.convertScaleAbs(out)
+            # one saturating pass: 255 * img + sigma * noise + 0.5 -> uint8 (clipped at 0 and 255)
+            return cv2.addWeighted(img, 255.0, _noise_window(rng, img.shape), sigma, 0.0, dtype=cv2.CV_8U)
+    return cv2.convertScaleAbs(img, alpha=255.0)
 
 
 _NOISE_BANK: dict[tuple[int, ...], np.ndarray] = {}
@@ -145,5 +154,4 @@ def _noise_window(rng: np.random.Generator, shape: tuple[int, ...]) -> np.ndarra
         bank = np.random.default_rng(12345).standard_normal((h + 64, w + 64, c), dtype=np.float32)
         _NOISE_BANK[shape] = bank
     y, x = int(rng.integers(64)), int(rng.integers(64))
-    win = bank[y:y + h, x:x + w]
-    return win[:, ::-1] if rng.random() < 0.5 else win
+    return bank[y:y + h, x:x + w]

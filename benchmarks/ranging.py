@@ -1,0 +1,150 @@
+"""Monocular ranging on synthetic renders with the `synth` camera (1920x1080, 2.9 um pitch), as in the paper's
+Table 9: mean relative error |d_real - d_mea| / d_real per range and lens.
+
+    .venv/bin/python benchmarks/ranging.py [--model runs/x/best.pt|model.onnx] [--speed-scale 1] [--json out.json]
+
+Settings: drone2 (0.15 m) flown along the optical axis at 0.5-5 m (1 m/s) behind a 12 mm lens; drone1 (0.62 m)
+at 2-50 m (5 m/s) behind 12, 16, 25, 35 and 50 mm lenses, filmed at 30 fps (the near end starts where the drone first fits in 90 % of the frame
+width; the covered range is printed). Measured from:
+  truth          the exact rendered boxes (fixed pose): 0 by construction, a check of the pinhole chain
+  labelimg       the boxes as LabelImg's VOC integers store them (what a hand-labelled truth gives)
+  yaw            exact boxes of a drone yawing at 20 deg/s: the pose error similar triangles cannot see
+  sim-raw/-ekf   truth + 3 % detector-like box noise, 10 % missed frames: raw boxes, the paper's EKF, and the
+                 EKF with the size-velocity extension
+  model-*        with --model: the detector's boxes (raw, EKF, EKF + size velocity), frames rendered and run
+                 through the shared letterbox + post-processing
+The paper reports 4.18 % (0.5-5 m) and 2.40 % (2-50 m).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from dsops.deploy.camera import PROFILES  # noqa: E402
+from dsops.deploy.classes import CLASS_WIDTHS  # noqa: E402
+from dsops.deploy.ekf import EKFConfig  # noqa: E402
+from dsops.deploy.metrics import match_truth, mean_relative_error  # noqa: E402
+from dsops.deploy.ranging import Ranger  # noqa: E402
+from dsops.deploy.simulate import noisy  # noqa: E402
+from dsops.deploy.tracker import Tracker, TrackerConfig  # noqa: E402
+from dsops.synth import SequenceConfig, SynthConfig  # noqa: E402
+from dsops.synth.dataset import render_clip  # noqa: E402
+
+PAPER = {"0.5-5 m": 0.0418, "2-50 m": 0.0240}
+NAMES = ("drone1", "drone2", "drone3", "drone")
+SETTINGS = [("0.5-5 m", "drone2", 12.0, 0.5, 5.0)] + [("2-50 m", "drone1", f, 2.0, 50.0) for f in (12, 16, 25, 35, 50)]
+SPEED = {"0.5-5 m": 1.0, "2-50 m": 5.0}  # m/s along the axis: a walking-pace approach, a cruising drone
+
+
+def clip(cls, focal, d0, d1, speed, fps, seed, yaw=False, render=True):
+    cam = PROFILES["synth"].with_lens(focal)
+    d0 = max(d0, CLASS_WIDTHS[cls] * cam.focal_px / (0.9 * cam.width))  # the drone must fit in the frame
+    frames = max(2, int(round((d1 - d0) / speed * fps)) + 1)
+    seq = SequenceConfig(clips=1, frames=frames, fps=fps, trajectory="axial", d0=d0, d1=d1, cls=cls)
+    cfg = SynthConfig(camera=cam, classes=NAMES, pose="random" if yaw else "fixed", elevation_deg=(10.0, 10.0),
+                      roll_deg=0.0, sequence=seq, seed=seed, noise_max=3.0)
+    out = []
+    for f, t, img, objs, _ in render_clip(cfg, 0, draw=render):
+        out.append((t, img, objs[0]))
+    return cam, d0, out
+
+
+def track_widths(times, boxes, ekf: EKFConfig):
+    """Per frame the filtered box (or None) of a single-target track fed with ``boxes`` (None = missed)."""
+    tr = Tracker(TrackerConfig(ekf=ekf, n_init=1))
+    est = []
+    for t, b in zip(times, boxes):
+        outs = tr.update(t, [] if b is None else [b], [] if b is None else [0])
+        o = max(outs, key=lambda k: (k.matched, -k.id)) if outs else None
+        est.append(o.xyxy if (o is not None and o.matched) else None)
+    return est
+
+
+def errors(ranger, cls_id, real, boxes):
+    pairs = [(d, ranger.measure(b, cls_id).distance_m) for d, b in zip(real, boxes) if b is not None]
+    return mean_relative_error(*zip(*pairs)) if pairs else float("nan"), len(pairs)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--fps", type=float, default=30.0, help="camera frame rate (default 30)")
+    ap.add_argument("--speed-scale", type=float, default=1.0,
+                    help="multiply the flight speeds (1 m/s near, 5 m/s far); larger = fewer frames")
+    ap.add_argument("--model", help="detector (.pt or .onnx) for the model-* columns")
+    ap.add_argument("--imgsz", type=int, help="detector input size (default: the model's)")
+    ap.add_argument("--conf", type=float, default=0.25)
+    ap.add_argument("--json", help="also write the results here")
+    args = ap.parse_args(argv)
+    backend = None
+    if args.model:
+        from dsops.deploy.runtime import load_backend
+
+        backend = load_backend(args.model, args.imgsz)
+    rows = []
+    t0 = time.perf_counter()
+    for k, (rng_name, cls, focal, d0, d1) in enumerate(SETTINGS):
+        speed = SPEED[rng_name] * args.speed_scale
+        cam, d0_eff, frames = clip(cls, focal, d0, d1, speed, args.fps, seed=k, render=backend is not None)
+        ranger = Ranger(cam, NAMES)
+        cid = NAMES.index(cls)
+        times = [t for t, _, _ in frames]
+        real = np.array([o.distance_m for _, _, o in frames])
+        truth = [o.box.xyxy for _, _, o in frames]
+        r = {"range": rng_name, "class": cls, "focal_mm": focal, "d0": round(d0_eff, 3), "d1": d1,
+             "frames": len(frames), "speed_m_s": speed}
+        r["truth"], _ = errors(ranger, cid, real, truth)
+        vocint = [(max(1, round(b[0])), b[1], round(b[2]), b[3]) for b in truth]
+        r["labelimg"], _ = errors(ranger, cid, real, vocint)
+        _, _, yawed = clip(cls, focal, d0, d1, speed, args.fps, seed=k, yaw=True, render=False)
+        r["yaw"], _ = errors(ranger, cid, np.array([o.distance_m for _, _, o in yawed]), [o.box.xyxy for _, _, o in yawed])
+        sim = noisy(np.random.default_rng(100 + k), np.array(truth), pos_frac=0.03, size_frac=0.03, drop=0.1)
+        r["sim-raw"], _ = errors(ranger, cid, real, sim)
+        r["sim-ekf"], _ = errors(ranger, cid, real, track_widths(times, sim, EKFConfig()))
+        r["sim-ekf-sv"], _ = errors(ranger, cid, real, track_widths(times, sim, EKFConfig(size_velocity=True)))
+        if backend is not None:
+            det = []
+            for (_, img, o) in frames:
+                d = backend.detect(img, conf=args.conf)
+                keep = [i for i in range(len(d)) if int(d.cls[i]) == cid]
+                pairs = match_truth(np.array([o.box.xyxy]), d.xyxy[keep], iou_min=0.3)
+                det.append(d.xyxy[keep][pairs[0][1]] if pairs else None)
+            r["model-raw"], r["model-hits"] = errors(ranger, cid, real, det)
+            r["model-ekf"], _ = errors(ranger, cid, real, track_widths(times, det, EKFConfig()))
+            r["model-ekf-sv"], _ = errors(ranger, cid, real, track_widths(times, det, EKFConfig(size_velocity=True)))
+        rows.append(r)
+    cols = ["truth", "labelimg", "yaw", "sim-raw", "sim-ekf", "sim-ekf-sv"] + \
+           (["model-raw", "model-ekf", "model-ekf-sv"] if backend else [])
+    print(f"ranging benchmark: mean relative error |d_real - d_mea| / d_real at {args.fps:g} fps, flights at "
+          f"{SPEED['0.5-5 m'] * args.speed_scale:g} m/s (0.5-5 m) and {SPEED['2-50 m'] * args.speed_scale:g} m/s "
+          f"(2-50 m); load average {os.getloadavg()[0]:.1f}")
+    print(f"{'range':8s} {'lens':>5s} {'covered':>12s} " + " ".join(f"{c:>11s}" for c in cols) +
+          ("   hits" if backend else "") + "   paper")
+    for r in rows:
+        cells = " ".join(f"{100 * r[c]:10.2f}%" for c in cols)
+        hits = f"  {r['model-hits']:3d}/{r['frames']}" if backend else ""
+        print(f"{r['range']:8s} {r['focal_mm']:4.0f}mm {r['d0']:5.2f}-{r['d1']:<5.0f}m {cells}{hits}"
+              f"   {100 * PAPER[r['range']]:.2f}%")
+    summary = {}
+    for name in PAPER:
+        sub = [r for r in rows if r["range"] == name]
+        summary[name] = {c: float(np.mean([r[c] for r in sub])) for c in cols}
+        print(f"{name:8s} {'mean':>5s} {'':>12s} " + " ".join(f"{100 * summary[name][c]:10.2f}%" for c in cols) +
+              ("        " if backend else "") + f"   {100 * PAPER[name]:.2f}%")
+    print(f"({time.perf_counter() - t0:.1f} s)")
+    if args.json:
+        Path(args.json).write_text(json.dumps({"rows": rows, "summary": summary, "paper": PAPER}, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

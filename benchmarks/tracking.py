@@ -1,0 +1,136 @@
+"""EKF tracking quality on synthetic flights: RMS centre error, frame-to-frame jitter and id switches, raw
+detections vs the paper's EKF (and the size-velocity extension), plus a Q/R grid that re-derives the defaults.
+
+    .venv/bin/python benchmarks/tracking.py [--seeds 10] [--tune] [--model best.pt|model.onnx --clips 3]
+
+single   one drone weaving and receding at 30 fps; detections = truth + 5 % box noise, 15 % missed frames
+         (dsops.deploy.simulate); error and jitter scored on frames that have a detection
+crossing three drones of one class on crossing paths, 5 % misses: id switches (CLEAR-MOT IDSW) per matcher
+rendered with --model: synthetic "random" trajectory clips (dsops synth sequences) run through the detector
+"""
+from __future__ import annotations
+
+import argparse
+import itertools
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from dsops.deploy.ekf import EKFConfig  # noqa: E402
+from dsops.deploy.metrics import id_switches, match_truth, series_error  # noqa: E402
+from dsops.deploy.simulate import noisy, smooth_path  # noqa: E402
+from dsops.deploy.tracker import Tracker, TrackerConfig  # noqa: E402
+
+FPS = 30.0
+
+
+def single(seed: int, cfg: TrackerConfig, frames: int = 300):
+    rng = np.random.default_rng(seed)
+    truth = smooth_path(rng, frames, FPS)
+    dets = noisy(rng, truth, pos_frac=0.05, size_frac=0.05, drop=0.15)
+    return score_single(truth, dets, cfg)
+
+
+def score_single(truth, dets, cfg):
+    tr = Tracker(cfg)
+    est = []
+    for f, d in enumerate(dets):
+        outs = tr.update(f / FPS, [] if d is None else [d], [] if d is None else [0])
+        est.append(max(outs, key=lambda o: (o.matched, -o.id)).xyxy if outs else None)
+    on_det = [e if d is not None else None for e, d in zip(est, dets)]
+    return series_error(dets, truth), series_error(on_det, truth)
+
+
+def crossing(seed: int, cfg: TrackerConfig, frames: int = 240):
+    rng = np.random.default_rng(seed)
+    t = np.arange(frames) / FPS
+    truths = []
+    for k in range(3):
+        y = 200 + 25 * k + rng.uniform(-10, 10)  # close lanes: the paths cross and the boxes overlap
+        x0, vx = (80, 90) if k % 2 == 0 else (560, -90)
+        cx, cy = x0 + vx * t + rng.uniform(-30, 30), y + 30 * np.sin(0.8 * t + k) * (1 if k != 1 else -1)
+        w = rng.uniform(30, 50)
+        truths.append(np.stack([cx - w / 2, cy - 0.22 * w, cx + w / 2, cy + 0.22 * w], 1))
+    dets = [noisy(rng, tb, pos_frac=0.04, size_frac=0.04, drop=0.05) for tb in truths]
+    tr = Tracker(cfg)
+    assign = []
+    for f in range(frames):
+        boxes = [d[f] for d in dets if d[f] is not None]
+        outs = tr.update(f / FPS, boxes, [0] * len(boxes))
+        pairs = match_truth(np.array([tb[f] for tb in truths]), np.array([o.xyxy for o in outs]).reshape(-1, 4))
+        assign.append({g: outs[e].id for g, e in pairs})
+    return id_switches(assign), len({i for a in assign for i in a.values()})
+
+
+def rendered(backend, clips: int, cfg: TrackerConfig):
+    from dsops.synth import PROFILES, SequenceConfig, SynthConfig
+    from dsops.synth.dataset import render_clip
+
+    out = []
+    for c in range(clips):
+        cls = ("drone1", "drone2", "drone3")[c % 3]
+        d = {"drone1": (8, 40), "drone2": (2, 10), "drone3": (4, 20)}[cls]
+        seq = SequenceConfig(clips=1, frames=150, fps=FPS, trajectory="random", d0=d[0], d1=d[1], cls=cls)
+        scfg = SynthConfig(camera=PROFILES["synth-vga"], classes=tuple(backend.names), sequence=seq, seed=c)
+        truth, dets = [], []
+        cid = list(backend.names).index(cls)
+        for _, _, img, objs, _ in render_clip(scfg, c):
+            truth.append(objs[0].box.xyxy)
+            det = backend.detect(img, conf=0.25)
+            keep = [i for i in range(len(det)) if int(det.cls[i]) == cid]
+            pairs = match_truth(np.array([objs[0].box.xyxy]), det.xyxy[keep], iou_min=0.3)
+            dets.append(det.xyxy[keep][pairs[0][1]] if pairs else None)
+        out.append(score_single(np.array(truth), dets, cfg))
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--seeds", type=int, default=10)
+    ap.add_argument("--tune", action="store_true", help="grid over q_acc and r_pos (slow: ~1 min)")
+    ap.add_argument("--model", help="detector for the rendered-clip part")
+    ap.add_argument("--clips", type=int, default=3)
+    args = ap.parse_args(argv)
+    t0 = time.perf_counter()
+    print(f"tracking benchmark, {args.seeds} seeds, load average {os.getloadavg()[0]:.1f}")
+    variants = {"paper EKF": TrackerConfig(), "EKF + size velocity": TrackerConfig(ekf=EKFConfig(size_velocity=True))}
+    for name, cfg in variants.items():
+        res = [single(s, cfg) for s in range(args.seeds)]
+        raw_rms, raw_jit = np.mean([r.rms_px for r, _ in res]), np.mean([r.jitter_px for r, _ in res])
+        f_rms, f_jit = np.mean([f.rms_px for _, f in res]), np.mean([f.jitter_px for _, f in res])
+        worst = max(f.rms_px / r.rms_px for r, f in res)
+        print(f"single   {name:20s} RMS {raw_rms:5.2f} -> {f_rms:5.2f} px ({100 * (1 - f_rms / raw_rms):4.1f} % lower, "
+              f"worst seed {100 * (1 - worst):4.1f} %); jitter {raw_jit:5.2f} -> {f_jit:5.2f} px "
+              f"({100 * (1 - f_jit / raw_jit):4.1f} % lower)")
+    for match in ("mahalanobis", "iou"):
+        res = [crossing(s, TrackerConfig(match=match)) for s in range(args.seeds)]
+        print(f"crossing {match:20s} id switches {sum(r[0] for r in res)} over {args.seeds} runs of 3 drones; "
+              f"ids used {np.mean([r[1] for r in res]):.1f} per run (3 ideal)")
+    if args.tune:
+        print("grid (mean over seeds, filtered / raw): q_acc r_pos -> RMS ratio, jitter ratio")
+        for qa, rp in itertools.product([1, 2, 4, 8], [0.04, 0.06, 0.08]):
+            cfg = TrackerConfig(ekf=EKFConfig(q_acc=qa, r_pos=rp, r_size=rp))
+            res = [single(s, cfg) for s in range(args.seeds)]
+            print(f"  {qa:4g} {rp:5.2f} -> {np.mean([f.rms_px / r.rms_px for r, f in res]):.3f} "
+                  f"{np.mean([f.jitter_px / r.jitter_px for r, f in res]):.3f}")
+    if args.model:
+        from dsops.deploy.runtime import load_backend
+
+        backend = load_backend(args.model)
+        for name, cfg in variants.items():
+            res = rendered(backend, args.clips, cfg)
+            print(f"rendered {name:20s} " + "; ".join(
+                f"RMS {r.rms_px:.2f}->{f.rms_px:.2f} jitter {r.jitter_px:.2f}->{f.jitter_px:.2f} ({r.frames} dets)"
+                for r, f in res))
+    print(f"({time.perf_counter() - t0:.1f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
