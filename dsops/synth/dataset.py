@@ -311,7 +311,7 @@ def _write_frame(cfg: SynthConfig, out: Path, stem: str, img: np.ndarray, object
                  quality: int) -> None:
     import cv2
 
-    from dsops.synth import labelimg
+    from dsops.formats import voc, yolo
 
     ok, buf = cv2.imencode(".jpg", img[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
     if not ok:
@@ -321,10 +321,12 @@ def _write_frame(cfg: SynthConfig, out: Path, stem: str, img: np.ndarray, object
     boxes = [o.box for o in objects]
     h, w = img.shape[:2]
     if "voc" in cfg.formats:
+        # LabelImg's XML; exact float corners round to the nearest integer (LabelImg itself truncates clicks)
         _put(out / "annotations" / f"{stem}.xml",
-             labelimg.voc_xml(str(image_path.resolve()), w, h, boxes, list(cfg.classes)).encode("utf-8"))
+             voc.to_bytes(filename=f"{stem}.jpg", width=w, height=h, boxes=boxes, classes=list(cfg.classes),
+                          folder="images", path=str(image_path.resolve()), truncated="either", rounding="nearest"))
     if "yolo" in cfg.formats:
-        _put(out / "labels" / f"{stem}.txt", labelimg.yolo_txt(w, h, boxes).encode("utf-8"))
+        _put(out / "labels" / f"{stem}.txt", yolo.to_text(boxes, w, h).encode("utf-8"))
 
 
 def _record(cfg, stem, objects, kind, **extra) -> dict:
@@ -382,9 +384,9 @@ def render_dataset(out_dir: str | os.PathLike, config: SynthConfig, *, workers: 
             bar.update()
     bar.close()
     if "yolo" in config.formats:
-        from dsops.synth import labelimg
+        from dsops.formats import yolo
 
-        labelimg.write_classes(out / "labels" / "classes.txt", list(config.classes))
+        yolo.write_classes(out / "labels" / "classes.txt", list(config.classes))
     truth = {
         "kind": TRUTH_KIND, "schema_version": TRUTH_SCHEMA_VERSION, "dsops_version": __version__,
         "config": config.to_dict(), "camera": config.camera.to_dict(), "classes": list(config.classes),

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import math
 import xml.etree.ElementTree as ET
 from dataclasses import replace
 
@@ -102,7 +103,8 @@ def test_labelimg_files_match_truth(synth_dataset):
             assert o.findtext("name") == t["cls"]
             bb = [int(o.findtext(f"bndbox/{k}")) for k in ("xmin", "ymin", "xmax", "ymax")]
             x1, y1, x2, y2 = t["xyxy"]
-            assert bb == [max(1, round(x1)), max(1, round(y1)), round(x2), round(y2)]
+            near = [int(math.floor(v + 0.5)) for v in (max(x1, 1), max(y1, 1), x2, y2)]
+            assert bb == near
         lines = (synth_dataset / "labels" / f"{stem}.txt").read_text().splitlines()
         assert len(lines) == len(rec["objects"])
         for line, t in zip(lines, rec["objects"]):
