@@ -30,21 +30,26 @@ def detect(path: Path) -> bool:
 
 
 def layout(path: Path, images=None, classes=None, labels=None) -> Layout:
+    """``images``: the folder the list's names are resolved under (default: the list's folder); the root holds
+    it and the label folder, so sample and annotation paths are both relative to one place."""
     path = Path(os.path.abspath(path))
-    root = Path(os.path.abspath(images)) if images else path.parent
-    return Layout(root=root, annotations=path, images=root,
-                  classes_file=Path(os.path.abspath(classes)) if classes else None,
-                  labels=Path(os.path.abspath(labels)) if labels else None)
+    search = Path(os.path.abspath(images)) if images else path.parent
+    labels_dir = Path(os.path.abspath(labels)) if labels else None
+    root = Path(os.path.commonpath([search, labels_dir])) if labels_dir else search
+    return Layout(root=root, annotations=path, images=search,
+                  classes_file=Path(os.path.abspath(classes)) if classes else None, labels=labels_dir)
 
 
 def _basename(entry: str) -> str:
     return (PureWindowsPath(entry) if "\\" in entry else PurePosixPath(entry)).name
 
 
-def resolve_list(path: Path, root: Path, report: Report) -> list[tuple[int, str, Path | None]]:
-    """(line, text, resolved image or None) for every entry; findings go to ``report``."""
+def resolve_list(path: Path, root: Path, report: Report, *, rel_to: Path | None = None
+                 ) -> list[tuple[int, str, Path | None]]:
+    """(line, text, resolved image under ``root`` or None) for every entry; findings go to ``report`` with the
+    list's path relative to ``rel_to`` (default ``root``)."""
     path, root = Path(path), Path(root)
-    rel_list = Path(os.path.relpath(path, root)).as_posix()
+    rel_list = Path(os.path.relpath(path, rel_to or root)).as_posix()
     try:
         lines = path.read_text(encoding="utf-8-sig").splitlines()
     except (OSError, UnicodeDecodeError) as e:
@@ -125,7 +130,7 @@ def read(layout: Layout, report: Report) -> Iterator[Entry]:
     names = classes(layout)
     yolo.read_classes(layout.classes_file, report, layout.rel(layout.classes_file))
     seen: set[str] = set()
-    for line, text, img in resolve_list(layout.annotations, layout.root, report):
+    for line, text, img in resolve_list(layout.annotations, layout.images, report, rel_to=layout.root):
         if img is None:
             continue
         image = layout.rel(img)

@@ -280,6 +280,12 @@ def test_darknet_list_resolution(tmp_path, make_image):
     expect(r, "list-entry-unresolved", line=2)
     assert sorted(accepted(m)) == ["images/a.jpg", "images/b.jpg"]
     assert accepted(m)["images/a.jpg"].annotation == "labels/a.txt"
+    # labels kept in a folder of their own: the root grows to hold both, paths stay plain relative ones
+    (tmp_path / "lab").mkdir()
+    (tmp_path / "lab" / "b.txt").write_text("0 0.5 0.5 0.2 0.2")
+    m, r = run({"path": str(root / "train.txt"), "format": "darknet", "images": str(root),
+                "classes": str(root / "obj.names"), "labels": str(tmp_path / "lab")})
+    assert accepted(m)["dn/images/b.jpg"].annotation == "lab/b.txt" and m.sources[0].root == str(tmp_path)
 
 
 # --- classes ------------------------------------------------------------------------------------------------

@@ -118,3 +118,18 @@ def test_report_schema_lists_exactly_the_codes():
     from dsops.ingest import CODES
 
     assert schema["$defs"]["finding"]["properties"]["code"]["enum"] == sorted(CODES)
+
+
+def test_class_map_yaml(tmp_path, two_sources, capsys):
+    gen, custom = two_sources
+    cm = tmp_path / "classmap.yaml"
+    cm.write_text("rename: {Drone: drone}\nmerge:\n  drone: [drone1, drone2, drone3]\n")
+    out = tmp_path / "all.jsonl"
+    assert main(["ingest", str(custom), "--class-map", str(cm), "-o", str(out)]) == 0
+    assert Manifest.read(out).classes == ["drone"]
+    cm.write_text("rename: {Drone: drone}\ndorp: [bird]\n")
+    with pytest.raises(UsageError, match="did you mean 'drop'") as e:
+        ClassMap.load(cm)
+    assert e.value.line == 2
+    with pytest.raises(UsageError, match="both drops and maps"):
+        ClassMap(rename={"a": "b"}, drop=["a"])
