@@ -120,7 +120,7 @@ def test_report_schema_lists_exactly_the_codes():
     assert schema["$defs"]["finding"]["properties"]["code"]["enum"] == sorted(CODES)
 
 
-def test_class_map_yaml(tmp_path, two_sources, capsys):
+def test_class_map_yaml(tmp_path, two_sources):
     gen, custom = two_sources
     cm = tmp_path / "classmap.yaml"
     cm.write_text("rename: {Drone: drone}\nmerge:\n  drone: [drone1, drone2, drone3]\n")
