@@ -60,6 +60,9 @@ class Layout:
     labels: Path | None = None        # darknet: folder of the YOLO txt files
 
     def rel(self, path: Path | str) -> str:
+        s, prefix = str(path), str(self.root).rstrip(os.sep) + os.sep
+        if os.sep == "/" and s.startswith(prefix) and "/../" not in s:
+            return s[len(prefix):]  # the common case, without os.path.relpath's cost (it dominated header-only runs)
         return Path(os.path.relpath(path, self.root)).as_posix()
 
 
@@ -82,7 +85,7 @@ def list_images(folder: Path, *, recursive: bool = False) -> list[Path]:
     it = folder.rglob("*") if recursive else folder.iterdir()
     out = [p for p in it if not p.name.startswith(".") and (is_image_name(p.name) or is_other_image_name(p.name))
            and (p.is_file() or p.is_symlink())]
-    return sorted(out)
+    return sorted(out, key=str)
 
 
 def inside(root: Path, path: Path) -> bool:
@@ -121,7 +124,7 @@ def iter_files(folder: Path, suffix: str, *, exclude: tuple[str, ...] = ()) -> I
     if folder.is_file():
         yield folder
         return
-    for p in sorted(folder.iterdir()):
+    for p in sorted(folder.iterdir(), key=str):
         if p.is_file() and p.name.lower().endswith(suffix) and p.name not in exclude and not p.name.startswith("."):
             yield p
 
