@@ -51,7 +51,7 @@ def detect(path: Path) -> bool:
     if not files or not files[0].name.lower().endswith(SUFFIX):
         return False
     with open(files[0], "rb") as f:
-        head = f.read(512).lstrip()
+        head = f.read(4096).lstrip()
     return head.startswith(b"[") and b'"annotations"' in head or head in (b"[]",)
 
 
