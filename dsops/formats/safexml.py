@@ -6,8 +6,13 @@ findings can point at it.
 """
 from __future__ import annotations
 
+import re
 import xml.parsers.expat
 from dataclasses import dataclass, field
+
+# encodings expat reads by itself; anything else (GBK from Chinese annotation tools, ...) is decoded by Python
+_EXPAT_ENCODINGS = {"utf-8", "utf8", "us-ascii", "ascii", "iso-8859-1", "latin-1", "latin1", "utf-16"}
+_DECL = re.compile(rb"""^\s*<\?xml[^>]*?encoding\s*=\s*["']([A-Za-z0-9._-]+)["']""")
 
 
 class XMLForbidden(Exception):
@@ -49,7 +54,15 @@ class Node:
 
 
 def parse(data: bytes) -> Node:
-    p = xml.parsers.expat.ParserCreate()
+    encoding = None
+    m = _DECL.match(data[:256])
+    if m and m.group(1).decode().lower() not in _EXPAT_ENCODINGS:
+        try:
+            data = data.decode(m.group(1).decode()).encode("utf-8")
+        except (LookupError, UnicodeDecodeError) as e:
+            raise XMLMalformed(f"cannot decode the file as its declared {m.group(1).decode()!r}: {e}", 1) from None
+        encoding = "utf-8"  # overrides the declaration, which no longer describes the bytes
+    p = xml.parsers.expat.ParserCreate(encoding)
     stack: list[Node] = []
     root: list[Node] = []
 

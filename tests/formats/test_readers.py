@@ -76,3 +76,13 @@ def test_safexml_keeps_lines_and_refuses_dtds():
         safexml.parse(b'<!DOCTYPE a SYSTEM "http://example.com/a.dtd"><a/>')
     with pytest.raises(safexml.XMLMalformed):
         safexml.parse(b"<a><b></a>")
+
+
+def test_voc_in_a_declared_non_utf8_encoding(tmp_path, make_image):
+    make_image(tmp_path / "a.jpg", 64, 48)
+    xml = ('<?xml version="1.0" encoding="gbk"?>\n<annotation><filename>a.jpg</filename>'
+           '<object><name>无人机</name><bndbox><xmin>1</xmin><ymin>2</ymin><xmax>30</xmax><ymax>40</ymax></bndbox>'
+           '</object></annotation>')
+    (tmp_path / "a.xml").write_bytes(xml.encode("gbk"))
+    m, r = ingest([SourceSpec(str(tmp_path), "voc")], name="g", progress=False)
+    assert r.errors == 0 and m.classes == ["无人机"] and m.samples[0].boxes[0].xyxy == (1, 2, 30, 40)
