@@ -15,6 +15,7 @@ from __future__ import annotations
 import copy
 import json
 import time
+import warnings
 from pathlib import Path
 
 import torch
@@ -84,7 +85,9 @@ def export_onnx(model: nn.Module, path: str | Path, imgsz: int | tuple[int, int]
     t0 = time.perf_counter()
     outs = output_names(head, len(model.stride), model.stride.tolist())
     try:
-        with torch.no_grad():
+        with torch.no_grad(), warnings.catch_warnings():
+            # the TorchScript exporter is deprecated in favour of dynamo, which needs onnxscript: chosen on purpose
+            warnings.filterwarnings("ignore", category=DeprecationWarning)
             torch.onnx.export(wrapped, (torch.zeros(1, 3, h, w),), str(tmp), dynamo=False, opset_version=int(opset),
                               input_names=[INPUT_NAME], output_names=outs, do_constant_folding=True)
         proto = onnx.load(str(tmp))
