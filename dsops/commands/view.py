@@ -3,8 +3,10 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
+from urllib.parse import quote
 
 from dsops.cli import add_json_flag, emit
+from dsops.core.errors import UsageError
 
 NAME = "view"
 HELP = "build/refresh the FiftyOne dataset of a manifest (+ predictions, TP/FP/FN) and open the App"
@@ -51,6 +53,8 @@ def run(args) -> int:
     from dsops.curate.predictions import read_predictions, predictions_path
 
     manifest = Manifest.read(args.manifest)
+    if not args.no_app:
+        _check_port_free(args.address, args.port)  # before minutes of building, not after
     findings = read_findings(args.report) if args.report else []
     runs = [(p, read_predictions(p)) for p in args.predictions]  # check every file before touching the database
     built = build_dataset(manifest, name=args.dataset, findings=findings, db_dir=args.db_dir)
@@ -74,7 +78,7 @@ def run(args) -> int:
     session = fo.launch_app(fo.load_dataset(built.dataset), port=args.port, address=args.address, remote=True,
                             auto=False)
     host = "localhost" if args.address in ("127.0.0.1", "localhost") else args.address
-    url = f"http://{host}:{args.port}/datasets/{built.dataset}"
+    url = f"http://{host}:{args.port}/datasets/{quote(built.dataset)}"
     doc["app"] = {"url": url, "port": args.port, "address": args.address}
     # the last line (or the JSON document) means "the App answers now"; scripts and tests wait for it
     emit(args, doc, f"App: {url}  (Ctrl+C to stop)")
@@ -87,6 +91,19 @@ def run(args) -> int:
         session.close()
         fiftyone_db.disconnect()
     return 0
+
+
+def _check_port_free(address: str, port: int) -> None:
+    """FiftyOne would reuse any App server already on the port (perhaps serving another database) or time out."""
+    import socket
+
+    with socket.socket() as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            s.bind((address, port))
+        except OSError as e:
+            raise UsageError(f"cannot serve the App on {address}:{port}: {e.strerror}",
+                             fix="pass --port with a free port, or stop what uses it (another `dsops view`?)") from None
 
 
 def _run_name(arg: Path, file: Path) -> str:

@@ -19,20 +19,18 @@ import uuid
 from pathlib import Path
 from urllib.parse import urlparse
 
-import cv2
-import numpy as np
 import pytest
 
-from dsops.core import Box, Manifest, Sample, Source
-from dsops.core.io import sha256_file
+from dsops.core import Manifest
 from dsops.curate import fiftyone_db
 
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 ROOT = Path(__file__).resolve().parents[2]
 CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
                   "--disable-component-update", "--disable-sync", "--no-first-run", "--disable-dev-shm-usage",
-                  "--disable-extensions", "--window-size=1280,900"]
-LOADED_JS = "document.querySelectorAll('[data-cy=looker] canvas[canvas-loaded=true]').length"
+                  "--disable-extensions", "--window-size=1280,1200"]
+LOADED_JS = "document.querySelectorAll('[data-cy=looker] canvas[canvas-loaded=true]').length"  # drawn thumbnails
+COUNT_JS = "document.querySelector('[data-cy=entry-counts]')?.textContent"                      # "24 samples"
 
 pytestmark = [
     pytest.mark.slow,
@@ -105,29 +103,20 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def _manifest(root: Path, n: int) -> Manifest:
-    root.mkdir(parents=True)
-    samples = []
-    for i in range(n):
-        img = np.zeros((240, 320, 3), np.uint8)
-        img[:] = (40 + 30 * i, 90, 40)
-        cv2.circle(img, (80 + 30 * i, 120), 30, (230, 230, 230), -1)
-        cv2.imwrite(str(root / f"frame{i}.jpg"), img)
-        samples.append(Sample(f"frame{i}.jpg", sha256_file(root / f"frame{i}.jpg"), 320, 240,
-                              (Box(0, 45 + 30 * i, 85, 115 + 30 * i, 155),), "cam", None, split="val"))
-    return Manifest("app-test", ["drone"], [Source("cam", str(root), "yolo", "custom")], samples)
-
-
-def test_app_shows_every_sample_and_stays_local(tmp_path):
+def test_app_shows_every_sample_and_stays_local(tmp_path, synth_dataset):
+    """The user's path: `dsops ingest` the synthetic LabelImg set, `dsops view` it, look at it in a browser."""
     import fiftyone as fo
 
+    from dsops.cli import main
+
     fiftyone_db.connect()  # this process owns the database; `dsops view` attaches to it
-    n, name, port = 5, f"dsops-test-app-{uuid.uuid4().hex[:8]}", _free_port()
-    manifest = tmp_path / "m.jsonl"
-    _manifest(tmp_path / "src", n).write(manifest)
+    manifest, report = tmp_path / "m.jsonl", tmp_path / "report.json"
+    assert main(["ingest", str(synth_dataset / "annotations"), "--format", "voc", "--images",
+                 str(synth_dataset / "images"), "-o", str(manifest), "--report", str(report)]) == 0
+    n, name, port = len(Manifest.read(manifest)), f"dsops-test-app-{uuid.uuid4().hex[:8]}", _free_port()
     view = subprocess.Popen([sys.executable, "-m", "dsops.cli", "view", str(manifest), "--dataset", name,
-                             "--port", str(port)], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                            text=True)
+                             "--report", str(report), "--port", str(port)], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
     browser = None
     try:
         log = []
@@ -141,13 +130,14 @@ def test_app_shows_every_sample_and_stays_local(tmp_path):
         browser = Chromium(tmp_path / "chromium-profile")
         browser.call("Network.enable", session=True)
         browser.call("Page.navigate", session=True, url=f"http://localhost:{port}/datasets/{name}")
-        deadline, shown = time.monotonic() + 90, 0
-        while time.monotonic() < deadline and shown < n:
+        deadline, shown, count = time.monotonic() + 90, 0, None
+        while time.monotonic() < deadline and (shown < min(n, 12) or count != f"{n} samples"):
             time.sleep(0.5)
-            shown = browser.evaluate(LOADED_JS) or 0
+            shown, count = browser.evaluate(LOADED_JS) or 0, browser.evaluate(COUNT_JS)
         png = base64.b64decode(browser.call("Page.captureScreenshot", session=True, format="png")["data"])
         (tmp_path / "app.png").write_bytes(png)
-        assert shown == n, f"the App showed {shown} of {n} samples (screenshot: {tmp_path / 'app.png'})"
+        assert count == f"{n} samples", f"the App says {count!r} (screenshot: {tmp_path / 'app.png'})"
+        assert shown >= min(n, 12), f"{shown} thumbnails rendered (screenshot: {tmp_path / 'app.png'})"
         assert browser.evaluate("document.title") == "FiftyOne"
         hosts = {urlparse(u).hostname for u in browser.requested_urls() if u.startswith("http")}
         # the App's stylesheet links Google Fonts (a font request, not tracking); nothing else leaves the machine

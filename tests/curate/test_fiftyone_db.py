@@ -59,34 +59,27 @@ def test_embedded_mongod_serves_the_managed_folder(db):
     print(f"database started/attached in {db.start_seconds:.2f} s ({db.mongod_version})")
 
 
-def test_second_process_for_another_folder_is_refused_not_attached(db, tmp_path):
-    """FiftyOne would attach to this session's database whatever the folder; dsops names the conflict instead."""
-    code = ("import sys; from dsops.curate import fiftyone_db\n"
-            "from dsops.core.errors import DataError\n"
-            "try:\n    fiftyone_db.connect(sys.argv[1])\n"
-            "except DataError as e:\n    print(e); sys.exit(3)\n")
-    out = subprocess.run([sys.executable, "-c", code, str(tmp_path / "other")], capture_output=True, text=True,
-                         timeout=120, cwd=ROOT)
-    assert out.returncode == 3, out.stderr
-    assert "another folder is running" in out.stdout and db.database_dir in out.stdout
-    assert not (tmp_path / "other").exists()
-
-
-def test_import_reaches_no_network_and_tracking_is_off(tmp_path):
+def test_fresh_process_imports_offline_and_refuses_a_database_for_another_folder(db, tmp_path):
+    """One fresh interpreter (importing FiftyOne is the slow part): ``import fiftyone`` opens no socket and leaves
+    tracking off; then, with this session's database running, connecting for another folder is refused, because
+    FiftyOne itself would attach to the running one whatever the folder."""
     code = (
-        "import json, os, sys\n"
+        "import json, sys\n"
         "events = []\n"
         "sys.addaudithook(lambda ev, args: events.append(ev) if ev in ('socket.connect', 'socket.getaddrinfo') "
         "else None)\n"
         "from dsops.curate import fiftyone_db\n"
+        "from dsops.core.errors import DataError\n"
         "fiftyone_db.telemetry_off()\n"
         "import fiftyone as fo\n"
-        "print(json.dumps({'events': events, 'dnt': fo.config.do_not_track}))\n")
-    env = {k: v for k, v in os.environ.items() if k != "FIFTYONE_DO_NOT_TRACK"}
-    env["FIFTYONE_DATABASE_DIR"] = str(tmp_path / "unused")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd=ROOT,
-                         env=env)
+        "doc = {'events': events, 'dnt': fo.config.do_not_track}\n"
+        "try:\n    fiftyone_db.connect(sys.argv[1])\nexcept DataError as e:\n    doc['refused'] = str(e)\n"
+        "print(json.dumps(doc))\n")
+    env = {k: v for k, v in os.environ.items() if k not in ("FIFTYONE_DO_NOT_TRACK", "FIFTYONE_PRIVATE_DATABASE_PORT")}
+    out = subprocess.run([sys.executable, "-c", code, str(tmp_path / "other")], capture_output=True, text=True,
+                         timeout=180, cwd=ROOT, env=env)
     assert out.returncode == 0, out.stderr
     doc = json.loads(out.stdout.strip().splitlines()[-1])
-    assert doc == {"events": [], "dnt": True}
-    assert not (tmp_path / "unused").exists()  # importing does not start a database either
+    assert doc["events"] == [] and doc["dnt"] is True
+    assert "another folder is running" in doc["refused"] and db.database_dir in doc["refused"]
+    assert not (tmp_path / "other").exists()

@@ -220,3 +220,36 @@ def test_tags_stage_applies_a_snapshot_and_the_lock_records_it(tmp_path, dataset
     assert curated.version in lock or curated.content_hash() in lock
     assert main(["run", str(tmp_path / "curate.yaml"), "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["stages"][0]["status"] == "skipped"
+
+
+def test_predictions_written_by_dsops_eval_are_read(tmp_path):
+    """The contract with `dsops eval`: its RUN/predictions.jsonl is what `dsops view --predictions` reads."""
+    from dsops.evaluate.run import write_predictions as eval_write_predictions
+
+    m = make_manifest(tmp_path / "src", n=2)
+    preds = {m.samples[0].key: Detections(np.array([[1.25, 2, 30, 40]], np.float32), np.array([0.5], np.float32),
+                                          np.array([0])),
+             m.samples[1].key: Detections.empty()}
+    eval_write_predictions(tmp_path / "predictions.jsonl", preds, m.samples, m, {"path": "runs/x/best.pt"}, "val",
+                           0.001, 0.7)
+    back = read_predictions(tmp_path)
+    assert back.classes == m.classes and back.header["manifest_version"] == m.version
+    assert back.by_key[m.samples[0].key].xyxy.tolist() == [[1.25, 2, 30, 40]] and len(back.by_key[m.samples[1].key]) == 0
+
+
+def test_view_refuses_a_busy_port_and_pull_names_known_datasets(tmp_path, dataset_name, capsys):
+    import socket
+
+    m = make_manifest(tmp_path / "src", n=1)
+    m.write(tmp_path / "m.jsonl")
+    build_dataset(m, name=dataset_name)
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        assert main(["view", str(tmp_path / "m.jsonl"), "--dataset", dataset_name, "--port", str(port)]) == 2
+    assert f"cannot serve the App on 127.0.0.1:{port}" in capsys.readouterr().err
+    assert main(["tags", "pull", str(tmp_path / "m.jsonl"), "--dataset", "no-such-dataset",
+                 "-o", str(tmp_path / "new.jsonl")]) == 2
+    err = capsys.readouterr().err
+    assert "no FiftyOne dataset named 'no-such-dataset'" in err and dataset_name in err
