@@ -112,10 +112,13 @@ def main(argv=None) -> int:
         r["sim-ekf"], _ = errors(ranger, cid, real, track_widths(times, sim, EKFConfig()))
         r["sim-ekf-sv"], _ = errors(ranger, cid, real, track_widths(times, sim, EKFConfig(size_velocity=True)))
         if backend is not None:
+            if cls not in backend.names:
+                raise SystemExit(f"the model has no class {cls!r} (its classes: {backend.names})")
+            model_cid = list(backend.names).index(cls)
             det = []
             for (_, img, o) in frames:
                 d = backend.detect(img, conf=args.conf)
-                keep = [i for i in range(len(d)) if int(d.cls[i]) == cid]
+                keep = [i for i in range(len(d)) if int(d.cls[i]) == model_cid]
                 pairs = match_truth(np.array([o.box.xyxy]), d.xyxy[keep], iou_min=0.3)
                 det.append(d.xyxy[keep][pairs[0][1]] if pairs else None)
             r["model-raw"], r["model-hits"] = errors(ranger, cid, real, det)

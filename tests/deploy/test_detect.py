@@ -135,11 +135,17 @@ def test_cli_detect_with_onnx(axial_clip, tiny_onnx, tmp_path, capsys):
 
     rc = main(["detect", str(axial_clip / "images"), "--model", str(tiny_onnx), "--camera", "synth",
                "--conf", "0.0", "--max-frames", "6", "--out", str(tmp_path / "d.jsonl"),
-               "--save-images", str(tmp_path / "vis"), "--n-init", "1", "--json"])
+               "--save-images", str(tmp_path / "vis"), "--save-video", str(tmp_path / "vis.mp4"), "--n-init", "1",
+               "--json"])
     assert rc == 0
     doc = json.loads(capsys.readouterr().out)
     assert doc["frames"] == 6 and doc["backend"] == "onnx"
     docs = read_records(tmp_path / "d.jsonl")
     assert len(docs) == 6 and all(o["track_id"] is not None for d in docs for o in d["objects"])
     assert len(list((tmp_path / "vis").iterdir())) == 6
+    import cv2
+
+    cap = cv2.VideoCapture(str(tmp_path / "vis.mp4"))
+    assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 6 and int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)) == 480
+    cap.release()
     assert main(["detect", str(axial_clip / "images"), "--model", str(tmp_path / "m.tflite")]) == 2
