@@ -32,6 +32,8 @@ def add_arguments(p) -> None:
     p.add_argument("--formats", help="comma-separated: voc,yolo (default both)")
     p.add_argument("--seed", type=int)
     p.add_argument("--workers", type=int, default=1, help="worker processes (output is identical for any count)")
+    p.add_argument("--preview", type=int, default=16, metavar="N",
+                   help="contact sheet of the first N images with boxes -> OUT/preview.jpg (0: none; default 16)")
     g = p.add_argument_group("sequences (one drone per clip along a trajectory)")
     g.add_argument("--sequence", choices=("axial", "lateral", "random"), help="render clips instead of stills")
     g.add_argument("--clips", type=int, default=1)
@@ -85,6 +87,7 @@ def config_from_args(args):
 
 def run(args) -> int:
     import time
+    from pathlib import Path
 
     from dsops.synth import read_truth, render_dataset
 
@@ -93,6 +96,11 @@ def run(args) -> int:
     path = render_dataset(args.out, cfg, workers=max(1, args.workers), progress=not args.json)
     dt = time.perf_counter() - t0
     truth = read_truth(path)
+    preview = None
+    if args.preview > 0 and truth["images"]:
+        from dsops.synth.preview import contact_sheet
+
+        preview = contact_sheet(args.out, Path(args.out) / "preview.jpg", n=args.preview)
     n_img = len(truth["images"])
     n_obj = sum(len(r["objects"]) for r in truth["images"])
     per_cls = {c: 0 for c in cfg.classes}
@@ -100,10 +108,11 @@ def run(args) -> int:
         for o in r["objects"]:
             per_cls[o["cls"]] += 1
     doc = {"out": str(args.out), "truth": str(path), "images": n_img, "objects": n_obj, "per_class": per_cls,
-           "camera": cfg.camera.to_dict(), "seconds": round(dt, 3), "images_per_s": round(n_img / max(dt, 1e-9), 1)}
+           "camera": cfg.camera.to_dict(), "seconds": round(dt, 3), "images_per_s": round(n_img / max(dt, 1e-9), 1),
+           "preview": str(preview) if preview else None}
     cam = cfg.camera
     emit(args, doc, f"wrote {n_img} images, {n_obj} drones ({', '.join(f'{k} {v}' for k, v in per_cls.items())}) "
                     f"to {args.out} in {dt:.1f} s ({doc['images_per_s']} img/s)\n"
                     f"camera {cam.name}: {cam.width}x{cam.height}, f {cam.focal_mm:g} mm, pitch {cam.pixel_um:g} µm "
-                    f"(f/s = {cam.focal_px:.1f} px); truth: {path}")
+                    f"(f/s = {cam.focal_px:.1f} px); truth: {path}" + (f"; preview: {preview}" if preview else ""))
     return 0

@@ -177,4 +177,8 @@ def test_cli_synth(tmp_path, capsys):
     assert doc["images"] == 3 and set(doc["per_class"]) == {"drone1", "drone3"}
     assert not (tmp_path / "out/annotations").exists()
     assert (tmp_path / "out/labels/classes.txt").read_text() == "drone1\ndrone3\n"
+    import cv2
+
+    sheet = cv2.imread(doc["preview"])
+    assert sheet is not None and sheet.shape[1] == 4 * 400  # 3 tiles + 1 blank in one row
     assert main(["synth", str(tmp_path / "x"), "--imgsz", "big"]) == 2
