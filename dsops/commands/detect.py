@@ -45,8 +45,10 @@ def add_arguments(p) -> None:
     p.add_argument("--conf", type=float, default=0.25, help="confidence threshold (default 0.25)")
     p.add_argument("--iou", type=float, default=0.7, help="NMS IoU threshold (default 0.7)")
     p.add_argument("--no-track", action="store_true", help="report raw detections (no EKF, no track ids)")
-    p.add_argument("--n-init", type=int, default=3, help="hits before a track is reported (default 3)")
-    p.add_argument("--max-misses", type=int, default=15, help="missed frames a track coasts (default 15)")
+    p.add_argument("--n-init", type=int, help="hits before a track is reported (default 3)")
+    p.add_argument("--max-misses", type=int, help="missed frames a track coasts (default 15)")
+    p.add_argument("--tracker", metavar="YAML", help="tracker + EKF noise config (schemas/tracker.schema.json); "
+                                                     "the flags above override it")
     p.add_argument("--size-velocity", action="store_true",
                    help="EKF extension: constant-velocity box size (less range lag for approaching drones)")
     p.add_argument("--fps", type=float, default=30.0, help="frame rate of a folder of images (default 30)")
@@ -67,16 +69,21 @@ def run(args) -> int:
 
     from dsops.deploy.camera import get_camera
     from dsops.deploy.detect import DetectConfig, RecordWriter, annotate, detect_stream, open_source
-    from dsops.deploy.ekf import EKFConfig
     from dsops.deploy.runtime import load_backend
     from dsops.deploy.tracker import TrackerConfig
 
-    backend = load_backend(args.model, args.imgsz)
     camera = get_camera(args.camera) if args.camera else None
-    cfg = DetectConfig(conf=args.conf, iou=args.iou, track=not args.no_track,
-                       tracker=replace(TrackerConfig(), n_init=args.n_init, max_misses=args.max_misses,
-                                       ekf=EKFConfig(size_velocity=args.size_velocity)),
+    tracker = TrackerConfig()
+    if args.tracker:
+        from dsops.core.schema import load_config
+
+        tracker = TrackerConfig.from_dict(load_config(args.tracker, "tracker") or {})
+    tracker = replace(tracker, n_init=args.n_init if args.n_init is not None else tracker.n_init,
+                      max_misses=args.max_misses if args.max_misses is not None else tracker.max_misses,
+                      ekf=replace(tracker.ekf, size_velocity=True) if args.size_velocity else tracker.ekf)
+    cfg = DetectConfig(conf=args.conf, iou=args.iou, track=not args.no_track, tracker=tracker,
                        camera=camera, widths=parse_widths(args.width))
+    backend = load_backend(args.model, args.imgsz)  # after every cheap check: loading a model takes seconds
     src = open_source(args.source, fps=args.fps)
     frames = src.frames if args.max_frames is None else itertools.islice(src.frames, args.max_frames)
     total = src.count if args.max_frames is None else min(src.count or args.max_frames, args.max_frames)

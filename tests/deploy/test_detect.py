@@ -133,13 +133,17 @@ def tiny_onnx(tmp_path_factory):
 def test_cli_detect_with_onnx(axial_clip, tiny_onnx, tmp_path, capsys):
     from dsops.cli import main
 
+    tracker = tmp_path / "tracker.yaml"
+    tracker.write_text("match: iou\nn_init: 5\nekf: {q_acc: 3.0, size_velocity: true}\n")
     rc = main(["detect", str(axial_clip / "images"), "--model", str(tiny_onnx), "--camera", "synth",
                "--conf", "0.0", "--max-frames", "6", "--out", str(tmp_path / "d.jsonl"),
                "--save-images", str(tmp_path / "vis"), "--save-video", str(tmp_path / "vis.mp4"), "--n-init", "1",
-               "--json"])
+               "--tracker", str(tracker), "--json"])
     assert rc == 0
     doc = json.loads(capsys.readouterr().out)
     assert doc["frames"] == 6 and doc["backend"] == "onnx"
+    tc = doc["config"]["tracker"]
+    assert (tc["match"], tc["n_init"], tc["ekf"]["q_acc"], tc["ekf"]["size_velocity"]) == ("iou", 1, 3.0, True)
     docs = read_records(tmp_path / "d.jsonl")
     assert len(docs) == 6 and all(o["track_id"] is not None for d in docs for o in d["objects"])
     assert len(list((tmp_path / "vis").iterdir())) == 6
@@ -149,3 +153,6 @@ def test_cli_detect_with_onnx(axial_clip, tiny_onnx, tmp_path, capsys):
     assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 6 and int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)) == 480
     cap.release()
     assert main(["detect", str(axial_clip / "images"), "--model", str(tmp_path / "m.tflite")]) == 2
+    tracker.write_text("ekf: {q_accel: 3.0}\n")
+    assert main(["detect", str(axial_clip / "images"), "--model", str(tiny_onnx), "--tracker", str(tracker)]) == 2
+    assert "did you mean 'q_acc'" in capsys.readouterr().err
