@@ -63,10 +63,16 @@ def run(args) -> int:
     lines = [f"dataset {built.dataset!r}: {built.num_samples} samples (+{built.added} ~{built.updated} "
              f"-{built.removed} ={built.unchanged}) in {built.seconds:.1f} s; database {built.db['database_dir']} "
              f"(started in {built.db['start_seconds']:.1f} s)"]
+    if built.missing_images:
+        lines.append(f"  note: {built.missing_images} image files are missing (the App shows them broken); "
+                     f"the manifest's source roots: {', '.join(s.root for s in manifest.sources)}")
     for e in evaluated:
         mAP = f", mAP@[.5:.95] {e.map50_95:.3f}" if e.map50_95 >= 0 else ""
         lines.append(f"  {e.pred_field}: {e.num_samples} samples, TP {e.tp} FP {e.fp} FN {e.fn}{mAP} "
                      f"(fields {e.eval_key}_tp/_fp/_fn)")
+        if not e.same_manifest:
+            lines.append(f"  note: {e.pred_field} was predicted on another manifest version than "
+                         f"{manifest.version}; ground truth may have changed since")
     doc = {"dataset": built.to_dict(), "predictions": [e.to_dict() for e in evaluated], "app": None}
     if args.no_app:
         emit(args, doc, "\n".join(lines))

@@ -44,6 +44,7 @@ class BuildResult:
     updated: int
     removed: int
     unchanged: int
+    missing_images: int   # image files not found where the manifest's source roots say (the App shows them broken)
     seconds: float
     db: dict
 
@@ -99,14 +100,13 @@ def build_dataset(manifest: Manifest, *, name: str | None = None, findings: Iter
                   db_dir=None) -> BuildResult:
     """Create or refresh the persistent FiftyOne dataset for ``manifest``; returns what changed."""
     start = time.perf_counter()
-    db = fiftyone_db.connect(db_dir)
-    name = name or manifest.name
-    ds = _open_or_create(name, manifest)
     issues = issue_tags(findings, manifest)
     version = manifest.version
     wanted: dict[str, tuple[Sample, str, str, list[str]]] = {}
+    missing = 0
     for s in manifest.samples:
         filepath = str(Path(manifest.image_path(s)).resolve())
+        missing += not Path(filepath).is_file()
         tags = sorted(set(s.tags) | issues.get(s.key, set()))
         record = sha256_json({"sample": {**s.to_dict(), "tags": []}, "filepath": filepath,
                               "classes": manifest.classes})
@@ -114,7 +114,9 @@ def build_dataset(manifest: Manifest, *, name: str | None = None, findings: Iter
             raise DataError(f"sample key {s.key!r} appears twice in manifest {manifest.name!r}",
                             fix="regenerate the manifest with dsops; keys must be unique")
         wanted[s.key] = (s, filepath, record, tags)
-
+    db = fiftyone_db.connect(db_dir)
+    name = name or manifest.name
+    ds = _open_or_create(name, manifest)
     keys, records, synced = ds.values(["key", "dsops_record", "dsops_synced_tags"]) if len(ds) else ([], [], [])
     current = {k: (r, t or []) for k, r, t in zip(keys, records, synced)}
     gone = [k for k in current if k not in wanted]
@@ -137,8 +139,8 @@ def build_dataset(manifest: Manifest, *, name: str | None = None, findings: Iter
     ds.info = {**ds.info, INFO_KEY: {"manifest": manifest.name, "manifest_version": version,
                                      "classes": list(manifest.classes), "num_samples": len(manifest.samples)}}
     ds.save()
-    return BuildResult(name, len(ds), len(new), len(changed), len(gone),
-                       len(wanted) - len(new) - len(changed), time.perf_counter() - start, db.to_dict())
+    return BuildResult(name, len(ds), len(new), len(changed), len(gone), len(wanted) - len(new) - len(changed),
+                       missing, time.perf_counter() - start, db.to_dict())
 
 
 def _open_or_create(name: str, manifest: Manifest):
@@ -208,6 +210,7 @@ class PredictionResult:
     fp: int
     fn: int
     map50_95: float
+    same_manifest: bool   # the run predicted the manifest version the dataset was last synced from
     seconds: float
 
     def to_dict(self) -> dict:
@@ -260,5 +263,8 @@ def add_predictions(name: str, predictions: Predictions, *, run_name: str, iou: 
                                      "runs": {**ds.info.get(INFO_KEY, {}).get("runs", {}),
                                               slug: {"path": str(predictions.path), "iou": iou}}}}
     ds.save()
+    synced, predicted = ds.info.get(INFO_KEY, {}).get("manifest_version") or "", predictions.header["manifest_version"]
+    same = bool(synced) and (synced.startswith(predicted) or predicted.startswith(synced))  # short or full hashes
     map_ = float(results.mAP())  # COCO-style mAP@[.5:.95] over the evaluated samples; -1 without ground truth
-    return PredictionResult(name, pred_field, eval_key, len(view), tp, fp, fn, map_, time.perf_counter() - start)
+    return PredictionResult(name, pred_field, eval_key, len(view), tp, fp, fn, map_, same,
+                            time.perf_counter() - start)

@@ -71,7 +71,7 @@ def test_build_counts_fields_and_issue_tags(tmp_path, dataset_name):
     findings = [{"code": "box-outside-image", "image": "img1.png", "severity": "warning", "file": "img1.txt"},
                 {"code": "box-clipped", "image": "img1.png", "severity": "warning", "file": "img1.txt"}]
     r = build_dataset(m, name=dataset_name, findings=findings)
-    assert (r.num_samples, r.added, r.updated, r.removed) == (6, 6, 0, 0)
+    assert (r.num_samples, r.added, r.updated, r.removed, r.missing_images) == (6, 6, 0, 0, 0)
     ds = fo.load_dataset(dataset_name)
     assert len(ds) == 6 and ds.persistent and ds.default_classes == ["drone"]
     s = ds.match({"key": "cam:img1.png"}).first()
@@ -177,6 +177,7 @@ def test_predictions_join_with_tp_fp_fn(tmp_path, dataset_name, capsys):
     p = doc["predictions"][0]
     assert (p["pred_field"], p["eval_key"], p["num_samples"], p["tp"], p["fp"], p["fn"]) == (
         "pred_adg_s", "eval_adg_s", 2, 1, 1, 1)
+    assert p["same_manifest"] and 0 < p["map50_95"] <= 1
     ds = fo.load_dataset(dataset_name)
     s0 = ds.match({"key": "cam:img0.png"}).first()
     assert (s0.eval_adg_s_tp, s0.eval_adg_s_fp, s0.eval_adg_s_fn) == (1, 1, 0)
