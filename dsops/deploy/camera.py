@@ -62,6 +62,20 @@ class Camera:
     def with_size(self, width: int, height: int) -> "Camera":
         return replace(self, width=int(width), height=int(height))
 
+    def scaled_to(self, width: int, height: int) -> "Camera":
+        """The same camera delivering frames resized to width x height (e.g. a 1920x1080 sensor streamed at
+        960x540): the pixel pitch, K and any calibrated focal length scale with the frame."""
+        sx, sy = width / self.width, height / self.height
+        if abs(sx - sy) > 0.01 * sx:
+            raise UsageError(f"frames of {width}x{height} are not a uniform scaling of camera {self.name!r} "
+                             f"({self.width}x{self.height})", fix="use a camera profile made for this resolution")
+        K = None
+        if self.K is not None:  # pixel-centre coordinates: c' = (c + 0.5) * s - 0.5
+            (fx, _, cx), (_, fy, cy), _ = self.K
+            K = ((fx * sx, 0.0, (cx + 0.5) * sx - 0.5), (0.0, fy * sy, (cy + 0.5) * sy - 0.5), (0.0, 0.0, 1.0))
+        return replace(self, width=int(width), height=int(height), pixel_um=self.pixel_um / sx, K=K,
+                       calibrated_focal_px=self.calibrated_focal_px * sx if self.calibrated_focal_px else None)
+
     def to_dict(self) -> dict:
         d = asdict(self)
         d["K"] = [list(r) for r in self.K] if self.K is not None else None

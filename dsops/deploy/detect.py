@@ -163,18 +163,15 @@ class FrameRecord:
 def detect_stream(frames, backend, cfg: DetectConfig) -> Iterator[FrameRecord]:
     """Run detection (+ tracking + ranging) over frames; one FrameRecord per frame."""
     names = list(backend.names)
-    ranger = Ranger(cfg.camera, names, cfg.widths) if cfg.camera is not None else None
+    ranger = None
     tracker = Tracker(cfg.tracker) if cfg.track else None
-    warned_size = False
     for fr in frames:
         t0 = time.perf_counter()
         h, w = fr.rgb.shape[:2]
-        if ranger is not None and (w, h) != (cfg.camera.width, cfg.camera.height) and not warned_size:
-            warned_size = True
-            import warnings
-
-            warnings.warn(f"frame size {w}x{h} differs from the camera profile's {cfg.camera.width}x"
-                          f"{cfg.camera.height}: distances assume the profile's pixel pitch", stacklevel=2)
+        if cfg.camera is not None and (ranger is None or (w, h) != (ranger.camera.width, ranger.camera.height)):
+            # frames smaller/larger than the sensor (a resized stream): the camera scales with them
+            cam = cfg.camera if (w, h) == (cfg.camera.width, cfg.camera.height) else cfg.camera.scaled_to(w, h)
+            ranger = Ranger(cam, names, cfg.widths)
         dets = backend.detect(fr.rgb, conf=cfg.conf, iou=cfg.iou, max_det=cfg.max_det)
         objs = []
         if tracker is not None:

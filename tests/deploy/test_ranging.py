@@ -86,3 +86,16 @@ def test_per_class_correction():
     cam, rep = calibrate(ms, CAM, per_class=True)
     assert rep["mean_rel_error_after"] < 1e-9
     assert cam.class_correction["drone2"] / cam.class_correction["drone1"] == pytest.approx(16 / 15)
+
+
+def test_camera_scaled_to_a_resized_stream():
+    cam = replace(CAM, K=((CAM.focal_px, 0, 959.5), (0, CAM.focal_px, 539.5), (0, 0, 1)), calibrated_focal_px=4000.0)
+    half = cam.scaled_to(960, 540)
+    assert half.focal_px == pytest.approx(2000.0) and half.nominal_focal_px == pytest.approx(CAM.nominal_focal_px / 2)
+    assert half.principal_point == pytest.approx((480.0, 270.0))
+    # the same drone measured on the resized frame gets the same distance
+    assert Ranger(half, NAMES).measure([0, 0, 50, 10], 0).distance_m == pytest.approx(
+        Ranger(cam, NAMES).measure([0, 0, 100, 20], 0).distance_m)
+    from dsops.core.errors import UsageError
+    with pytest.raises(UsageError, match="uniform scaling"):
+        cam.scaled_to(960, 720)
