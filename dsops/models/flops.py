@@ -40,12 +40,13 @@ def count_macs(model: nn.Module, imgsz: int | tuple[int, int] = 640, *, attentio
                per_layer: bool = False):
     """Multiply-accumulates of one 1x3xHxW forward of a (deep) copy of ``model``, under the rule above.
 
-    ``per_layer`` additionally returns a list of MACs per entry of ``model.model`` (for DetectionModel)."""
+    With ``per_layer`` (DetectionModel only) returns ``(total, macs per layer, output shape per layer)``."""
     h, w = (imgsz, imgsz) if isinstance(imgsz, int) else imgsz
     m = copy.deepcopy(model).to("meta").eval()
     total = [0]
-    owner: list[int] = [-1]
+    owner = [-1]
     per: dict[int, int] = {}
+    shapes: dict[int, tuple[int, ...]] = {}
 
     def add(n: int) -> None:
         total[0] += n
@@ -65,15 +66,18 @@ def count_macs(model: nn.Module, imgsz: int | tuple[int, int] = 640, *, attentio
 
     handles = [x.register_forward_hook(leaf_hook) for x in m.modules()
                if isinstance(x, (nn.Conv2d, nn.Linear, nn.AvgPool2d, nn.Upsample, Attention))]
-    if per_layer and hasattr(m, "model"):
+    if per_layer:
         for i, layer in enumerate(m.model):
             handles.append(layer.register_forward_pre_hook(lambda mod, inp, i=i: owner.__setitem__(0, i)))
+            handles.append(layer.register_forward_hook(
+                lambda mod, inp, out, i=i: shapes.__setitem__(i, tuple(out.shape) if torch.is_tensor(out) else ())))
     with torch.no_grad():
         m(torch.empty(1, 3, h, w, device="meta"))
     for hd in handles:
         hd.remove()
     if per_layer:
-        return total[0], [per.get(i, 0) for i in range(len(m.model))]
+        n = len(m.model)
+        return total[0], [per.get(i, 0) for i in range(n)], [shapes.get(i, ()) for i in range(n)]
     return total[0]
 
 
@@ -93,24 +97,15 @@ def n_params(model: nn.Module) -> int:
 def summary(model, imgsz: int | tuple[int, int] = 640) -> dict:
     """Params (unfused and fused), GFLOPs (reference rule, with and without attention) and a per-layer table."""
     fused = copy.deepcopy(model).fuse()
-    macs, per = count_macs(fused, imgsz, per_layer=True)
+    macs, per, shapes = count_macs(fused, imgsz, per_layer=True)
     h, w = (imgsz, imgsz) if isinstance(imgsz, int) else imgsz
-    shapes: dict[int, tuple] = {}
-    meta = copy.deepcopy(fused).to("meta").eval()
-    hooks = [layer.register_forward_hook(
-        lambda mod, inp, out, i=i: shapes.__setitem__(i, tuple(out.shape) if torch.is_tensor(out) else ()))
-        for i, layer in enumerate(meta.model)]
-    with torch.no_grad():
-        meta(torch.empty(1, 3, h, w, device="meta"))
-    for hd in hooks:
-        hd.remove()
     rows = []
     table = list(model.config.backbone) + list(model.config.head)
     for i, layer in enumerate(model.model):
         f, n, name, args = table[i]
         rows.append(LayerRow(i, str(f), name if name != "Detect" else f"Detect({model.config.head_style})",
                              n if n == 1 else max(round(n * model.config.depth), 1), n_params(layer), per[i],
-                             shapes.get(i, ())))
+                             shapes[i]))
     return {
         "name": model.config.name, "nc": model.nc, "imgsz": [h, w], "layers": len(rows),
         "params": n_params(model), "params_fused": n_params(fused),
