@@ -29,6 +29,9 @@ def add_arguments(p) -> None:
     p.add_argument("--max-objects", type=int, help="max drones per image (default 3)")
     p.add_argument("--background-fraction", type=float, help="share of drone-free images (default 0.1)")
     p.add_argument("--pose", choices=("random", "fixed"), help="fixed: yaw 0 roll 0 (exact ranging truth)")
+    p.add_argument("--distance", action="append", metavar="CLASS=MIN:MAX",
+                   help="depth range of a class in metres (repeatable), e.g. drone2=0.5:5")
+    p.add_argument("--width-px", metavar="MIN:MAX", help="box widths that set the other classes' depths (12:150)")
     p.add_argument("--formats", help="comma-separated: voc,yolo (default both)")
     p.add_argument("--seed", type=int)
     p.add_argument("--workers", type=int, default=1, help="worker processes (output is identical for any count)")
@@ -43,6 +46,14 @@ def add_arguments(p) -> None:
     g.add_argument("--d1", type=float, default=50.0, help="end depth, m")
     g.add_argument("--cls", default="drone1", help="class of the flown drone")
     add_json_flag(p)
+
+
+def _pair(text: str, what: str, fix: str) -> list[float]:
+    try:
+        lo, hi = (float(v) for v in text.split(":"))
+    except ValueError:
+        raise UsageError(f"{what} is not MIN:MAX", fix=fix) from None
+    return [lo, hi]
 
 
 def config_from_args(args):
@@ -65,6 +76,13 @@ def config_from_args(args):
         d["classes"] = [c.strip() for c in args.classes.split(",") if c.strip()]
     if args.formats:
         d["formats"] = [f.strip() for f in args.formats.split(",") if f.strip()]
+    if args.distance:
+        d["distance"] = dict(d.get("distance") or {})
+        for item in args.distance:
+            name, _, rng = item.partition("=")
+            d["distance"][name] = _pair(rng, f"--distance {item!r}", "e.g. --distance drone2=0.5:5")
+    if args.width_px:
+        d["width_px"] = _pair(args.width_px, f"--width-px {args.width_px!r}", "e.g. --width-px 12:150")
     for key in ("max_objects", "background_fraction", "pose", "seed"):
         if getattr(args, key) is not None:
             d[key] = getattr(args, key)

@@ -182,3 +182,9 @@ def test_cli_synth(tmp_path, capsys):
     sheet = cv2.imread(doc["preview"])
     assert sheet is not None and sheet.shape[1] == 4 * 400  # 3 tiles + 1 blank in one row
     assert main(["synth", str(tmp_path / "x"), "--imgsz", "big"]) == 2
+    assert main(["synth", str(tmp_path / "x"), "--distance", "drone2=far"]) == 2
+    capsys.readouterr()
+    assert main(["synth", str(tmp_path / "d"), "-n", "4", "--imgsz", "160x120", "--classes", "drone2",
+                 "--distance", "drone2=2:3", "--background-fraction", "0", "--preview", "0", "--json"]) == 0
+    truth = read_truth(tmp_path / "d")
+    assert all(2 <= o["distance_m"] <= 3 for r in truth["images"] for o in r["objects"])
