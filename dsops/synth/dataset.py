@@ -268,14 +268,14 @@ def render_clip(cfg: SynthConfig, clip: int, *, draw: bool = True):
     rng = np.random.default_rng([cfg.seed, 1, clip])
     cam = cfg.camera
     kind = cfg.backgrounds[int(rng.integers(len(cfg.backgrounds)))]
-    bg = bgmod.background(rng, cam.height, cam.width, kind)
+    bg = bgmod.background(rng, cam.height, cam.width, kind)  # drawn even without pixels: same rng stream, same truth
     model = model_for(seq.cls, rng)
     path = _trajectory(seq, cam, rng, model.width_m)
     base_pose = _sample_pose(cfg, rng)
     yaw_rate = 0.0 if cfg.pose == "fixed" else float(rng.uniform(-30, 30))  # deg/s
     light = float(rng.uniform(0.85, 1.1))
     haze = _haze(rng, float(path[:, 2].mean()))
-    fx = replace(cfg, blur_max=cfg.blur_max * 0.5)  # a fixed camera: keep per-frame blur mild
+    blur_max = cfg.blur_max * 0.5  # a fixed camera: keep per-frame defocus mild
     for f, pos in enumerate(path):
         frng = np.random.default_rng([cfg.seed, 2, clip, f])
         t = f / seq.fps
@@ -292,7 +292,7 @@ def render_clip(cfg: SynthConfig, clip: int, *, draw: bool = True):
             if not inside:
                 o = replace(o, box=replace(o.box.clipped(cam.width, cam.height), truncated=True))
             objs.append(o)
-        frame = finish(img, frng, blur_max=fx.blur_max, noise_max=cfg.noise_max, motion_blur_p=0.0) if draw else None
+        frame = finish(img, frng, blur_max=blur_max, noise_max=cfg.noise_max, motion_blur_p=0.0) if draw else None
         yield f, t, frame, objs, kind
 
 
