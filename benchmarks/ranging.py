@@ -4,11 +4,12 @@ Table 9: mean relative error |d_real - d_mea| / d_real per range and lens.
     .venv/bin/python benchmarks/ranging.py [--model runs/x/best.pt|model.onnx] [--speed-scale 1] [--json out.json]
 
 Settings: drone2 (0.15 m) flown along the optical axis at 0.5-5 m (1 m/s) behind a 12 mm lens; drone1 (0.62 m)
-at 2-50 m (5 m/s) behind 12, 16, 25, 35 and 50 mm lenses, filmed at 30 fps (the near end starts where the drone first fits in 90 % of the frame
-width; the covered range is printed). Measured from:
+at 2-50 m (5 m/s) behind 12, 16, 25, 35 and 50 mm lenses, filmed at 30 fps (the near end starts where the
+drone first fits in 90 % of the frame width; the covered range is printed). Measured from:
   truth          the exact rendered boxes (fixed pose): 0 by construction, a check of the pinhole chain
   labelimg       the boxes as LabelImg's VOC integers store them (what a hand-labelled truth gives)
-  yaw            exact boxes of a drone yawing at 20 deg/s: the pose error similar triangles cannot see
+  yaw            exact boxes of a drone at a random heading turning at up to 30 deg/s: the pose error that
+                 similar triangles cannot see (the box width is not W f / (D s) unless the drone faces the camera)
   sim-raw/-ekf   truth + 3 % detector-like box noise, 10 % missed frames: raw boxes, the paper's EKF, and the
                  EKF with the size-velocity extension
   model-*        with --model: the detector's boxes (raw, EKF, EKF + size velocity), frames rendered and run
@@ -106,7 +107,8 @@ def main(argv=None) -> int:
         vocint = [(max(1, round(b[0])), b[1], round(b[2]), b[3]) for b in truth]
         r["labelimg"], _ = errors(ranger, cid, real, vocint)
         _, _, yawed = clip(cls, focal, d0, d1, speed, args.fps, seed=k, yaw=True, render=False)
-        r["yaw"], _ = errors(ranger, cid, np.array([o.distance_m for _, _, o in yawed]), [o.box.xyxy for _, _, o in yawed])
+        yaw_real = np.array([o.distance_m for _, _, o in yawed])
+        r["yaw"], _ = errors(ranger, cid, yaw_real, [o.box.xyxy for _, _, o in yawed])
         sim = noisy(np.random.default_rng(100 + k), np.array(truth), pos_frac=0.03, size_frac=0.03, drop=0.1)
         r["sim-raw"], _ = errors(ranger, cid, real, sim)
         r["sim-ekf"], _ = errors(ranger, cid, real, track_widths(times, sim, EKFConfig()))

@@ -42,7 +42,8 @@ def main(argv=None) -> int:
     tmp = Path(tempfile.mkdtemp(prefix="dsops-bench-synth-"))
     try:
         w, c = timed(lambda: render_dataset(tmp / "a", vga, progress=False))
-        print(f"{'640x480 render + write':28s} {n / w:6.1f} img/s wall, {n / c:6.1f} img/s CPU (JPEG, VOC, YOLO, truth)")
+        print(f"{'640x480 render + write':28s} {n / w:6.1f} img/s wall, {n / c:6.1f} img/s CPU "
+              "(JPEG, VOC, YOLO, truth)")
         w2, _ = timed(lambda: render_dataset(tmp / "b", vga, workers=2, progress=False))
         print(f"{'640x480 render + write, 2 w':28s} {n / w2:6.1f} img/s wall")
     finally:

@@ -121,7 +121,8 @@ def run(args) -> int:
     new, rep = calibrate(ms, camera, class_widths(widths), per_class=args.per_class)
     out = args.out or (None if args.camera in PROFILES else args.camera)
     if out is None:
-        raise UsageError(f"--camera {args.camera!r} is a built-in profile", fix="give --out PATH for the calibrated one")
+        raise UsageError(f"--camera {args.camera!r} is a built-in profile",
+                         fix="give --out PATH for the calibrated one")
     save_camera(new, out)
     rep["out"] = str(out)
     corr = ", ".join(f"{k} x{v:.4f}" for k, v in rep["class_correction"].items())

@@ -72,7 +72,8 @@ def open_source(spec: str | os.PathLike, fps: float = 30.0) -> Source:
     if path.is_dir():
         files = sorted(p for p in path.iterdir() if p.suffix.lower() in IMAGE_EXTS)
         if not files:
-            raise UsageError("no images in folder", file=str(path), fix=f"expected files ending {', '.join(IMAGE_EXTS)}")
+            raise UsageError("no images in folder", file=str(path),
+                             fix=f"expected files ending {', '.join(IMAGE_EXTS)}")
         gen = (Frame(i, i / fps, p.name, _read_rgb(p)) for i, p in enumerate(files))
         return Source("folder", gen, len(files), fps)
     if not path.is_file():

@@ -37,7 +37,8 @@ class OracleBackend(Backend):
         xyxy = []
         for _, (x1, y1, x2, y2) in keep:
             w = x2 - x1
-            cx, cy = (x1 + x2) / 2 + self.rng.normal(0, self.noise * w), (y1 + y2) / 2 + self.rng.normal(0, self.noise * w)
+            cx = (x1 + x2) / 2 + self.rng.normal(0, self.noise * w)
+            cy = (y1 + y2) / 2 + self.rng.normal(0, self.noise * w)
             nw, nh = w * (1 + self.rng.normal(0, self.noise)), (y2 - y1) * (1 + self.rng.normal(0, self.noise))
             xyxy.append([cx - nw / 2, cy - nh / 2, cx + nw / 2, cy + nh / 2])
         return Detections(np.array(xyxy, np.float32), np.full(len(keep), 0.9, np.float32),
