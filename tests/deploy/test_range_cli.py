@@ -66,3 +66,19 @@ def test_torch_checkpoint_backend(tmp_path):
     dets = b.detect(np.zeros((120, 160, 3), np.uint8), conf=0.0, max_det=5)
     assert len(dets) == 5 and dets.xyxy.shape == (5, 4)
     assert (dets.xyxy[:, [0, 2]] <= 160).all() and (dets.xyxy[:, [1, 3]] <= 120).all()
+
+
+def test_rknn_model_off_the_board_says_where_it_runs(tmp_path):
+    from dsops.core.errors import UsageError
+    from dsops.deploy.runtime import load_backend
+
+    try:
+        import rknnlite  # noqa: F401
+        pytest.skip("rknn-toolkit-lite2 is installed: this is a board")
+    except ImportError:
+        pass
+    (tmp_path / "m.rknn").write_bytes(b"RKNN")
+    with pytest.raises(UsageError, match="only on the Rockchip board"):
+        load_backend(tmp_path / "m.rknn")
+    with pytest.raises(UsageError, match="model not found"):
+        load_backend(tmp_path / "missing.onnx")
