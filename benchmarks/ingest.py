@@ -3,7 +3,7 @@ import of the same files in the same run.
 
     .venv/bin/python benchmarks/ingest.py [--dronenet PATH] [--repeat 2]
 
-Prints images/s for each (best of --repeat runs) and the ratio to FiftyOne. The machine's load average is printed
+Prints images/s for each (best of --repeat interleaved rounds) and the ratio to FiftyOne. The machine's load average is printed
 with the numbers: on a shared 2-core box the figures move with whatever else runs.
 """
 from __future__ import annotations
@@ -21,13 +21,18 @@ BENCH_DIR = ROOT / ".dsops" / "bench-ingest"
 os.environ.setdefault("FIFTYONE_DATABASE_DIR", str(BENCH_DIR / "fiftyone-db"))
 
 
-def best(fn, repeat: int) -> tuple[float, object]:
-    times, out = [], None
+def interleaved(cases: dict, repeat: int) -> dict:
+    """Run every case once per round, ``repeat`` rounds, and keep each case's fastest (images, seconds): on a
+    shared machine the load moves by the minute, and round-robin puts every case under the same swings."""
+    best: dict = {}
     for _ in range(repeat):
-        t = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - t)
-    return min(times), out
+        for label, fn in cases.items():
+            t = time.perf_counter()
+            n = fn()
+            dt = time.perf_counter() - t
+            if label not in best or dt < best[label][1]:
+                best[label] = (n, dt)
+    return best
 
 
 def yolov5_layout(dronenet: Path) -> Path:
@@ -57,27 +62,25 @@ def main() -> int:
     spec = [SourceSpec(str(dn / "normalized-labels"), "yolo", "generalization", images=str(dn / "images"),
                        classes=str(dn / "drone.names"))]
     print(f"load average before: {' '.join(f'{x:.1f}' for x in os.getloadavg())} on {os.cpu_count()} CPUs")
-    rows = {}
-    for label, decode in (("dsops ingest, full decode", True), ("dsops ingest, header-only", False)):
-        dt, (m, r) = best(lambda: ingest(spec, name="bench", decode=decode, progress=False), args.repeat)
-        assert r.balanced and r.images_seen == len(m.samples)
-        rows[label] = (r.images_seen, dt)
-
-    # the ceiling for full validation: cv2.imdecode alone of the same (pre-read) bytes, in the same thread count
     from concurrent.futures import ThreadPoolExecutor
 
     import cv2
     import numpy as np
 
+    def dsops_ingest(decode: bool):
+        def fn():
+            m, r = ingest(spec, name="bench", decode=decode, progress=False)
+            assert r.balanced and r.images_seen == len(m.samples) == 2664
+            return r.images_seen
+        return fn
+
+    # the ceiling for full validation: cv2.imdecode alone of the same (pre-read) bytes, same thread count
     datas = [p.read_bytes() for p in sorted((dn / "images").iterdir())]
     flags = cv2.IMREAD_COLOR | cv2.IMREAD_IGNORE_ORIENTATION
 
     def decode_all():
         with ThreadPoolExecutor(max_workers=min(8, os.cpu_count() or 1)) as pool:
             return sum(1 for _ in pool.map(lambda b: cv2.imdecode(np.frombuffer(b, np.uint8), flags), datas))
-
-    dt, n = best(decode_all, args.repeat)
-    rows["cv2.imdecode alone (bytes already in memory)"] = (n, dt)
 
     d = yolov5_layout(dn)
     import fiftyone as fo
@@ -91,15 +94,20 @@ def main() -> int:
                 n += 1
         return n
 
-    dt, n = best(parse_only, args.repeat)
-    rows["FiftyOne YOLOv5DatasetImporter (parse only)"] = (n, dt)
+    cases = {"dsops ingest, full decode": dsops_ingest(True), "dsops ingest, header-only": dsops_ingest(False),
+             "cv2.imdecode alone (bytes already in memory)": decode_all,
+             "FiftyOne YOLOv5DatasetImporter (parse only)": parse_only}
     try:
         from dsops.curate import fiftyone_db
 
-        fiftyone_db.connect(os.environ["FIFTYONE_DATABASE_DIR"])
+        # FiftyOne attaches to any running database service of this user; time the import in that one if one
+        # is up (a uniquely named dataset, deleted afterwards), else start our own
+        running = [path for _, path in fiftyone_db.running_db_services() if path]
+        info = fiftyone_db.connect(running[0] if running else os.environ["FIFTYONE_DATABASE_DIR"])
+        print(f"FiftyOne database: mongod {info.mongod_version} serving {info.database_dir}")
 
         def full_import():
-            name = "dsops-bench-ingest"
+            name = f"dsops-bench-ingest-{os.getpid()}"
             if fo.dataset_exists(name):
                 fo.delete_dataset(name)
             ds = fo.Dataset.from_dir(dataset_dir=str(d), dataset_type=fo.types.YOLOv5Dataset, split="train",
@@ -108,10 +116,10 @@ def main() -> int:
             ds.delete()
             return count
 
-        dt, n = best(full_import, args.repeat)
-        rows["FiftyOne Dataset.from_dir(YOLOv5Dataset) into its DB"] = (n, dt)
-    except Exception as e:  # the DB is another engineer's part: report it, still print the parser timing
+        cases["FiftyOne Dataset.from_dir(YOLOv5Dataset) into its DB"] = full_import
+    except Exception as e:  # the DB is another engineer's part: report it, still time FiftyOne's parser
         print(f"FiftyOne database did not start ({type(e).__name__}: {e}); timed its parser only")
+    rows = interleaved(cases, args.repeat)
 
     ref = rows.get("FiftyOne Dataset.from_dir(YOLOv5Dataset) into its DB",
                    rows["FiftyOne YOLOv5DatasetImporter (parse only)"])
