@@ -3,8 +3,8 @@ import of the same files in the same run.
 
     .venv/bin/python benchmarks/ingest.py [--dronenet PATH] [--repeat 2]
 
-Prints images/s for each (best of --repeat interleaved rounds) and the ratio to FiftyOne. The machine's load average is printed
-with the numbers: on a shared 2-core box the figures move with whatever else runs.
+Prints images/s for each (best of --repeat interleaved rounds) and the ratio to FiftyOne. The machine's load
+average is printed with the numbers: on a shared 2-core box the figures move with whatever else runs.
 """
 from __future__ import annotations
 
