@@ -1,23 +1,26 @@
 """Exact and near duplicates, their clusters, and duplicates whose boxes disagree (label conflicts).
 
-Exact: equal sha256 of the image bytes. Near: perceptual-hash distance at or under a threshold, where the distance
-of two images is the smallest over "A's full-image hash vs any window hash of B" and the reverse (see phash.py), so
-resized, recompressed and slightly cropped copies are found. The search is multi-index hashing (search.py), no
-all-pairs loop. Clusters are connected components over both kinds of link.
+Exact: equal sha256 of the image bytes. Near: two stages.
+1. Candidates: perceptual-hash distance at or under ``threshold``, where the distance of two images is the smallest
+   over "A's full-image hash vs any window hash of B" and the reverse (see phash.py), so resized, recompressed and
+   slightly cropped copies are candidates. Multi-index hashing (search.py), no all-pairs loop.
+2. Geometric check (verify.py): at least ``min_inliers`` ORB matches agree on one similarity transform.
+Clusters are connected components over exact and near links.
 """
 from __future__ import annotations
 
 import os
 from collections import Counter
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Callable, Iterable
 
 import numpy as np
 
+from dsops.core.errors import DataError
 from dsops.core.manifest import Manifest
-from dsops.core.types import Box, Sample
-from dsops.curate import phash
+from dsops.core.types import Sample
+from dsops.curate import phash, verify
 from dsops.curate.search import radius_pairs
 from dsops.split.groups import Link, build_groups, exact_links
 
@@ -27,8 +30,10 @@ SCHEMA_VERSION = 1
 
 @dataclass(frozen=True)
 class DedupeConfig:
-    threshold: int = 8             # max Hamming distance (of 64) for a near duplicate
-    conflict_iou: float = 0.5      # matched boxes of two duplicates overlap at least this much (in shared frame)
+    threshold: int = 10            # max Hamming distance (of 64) for a near-duplicate candidate
+    verify: bool = True            # geometric check of candidates; off = hash distance alone decides
+    min_inliers: int = 30          # ORB inliers of one similarity transform that make a candidate a near duplicate
+    conflict_iou: float = 0.5      # matched boxes of two duplicates overlap at least this much (in one frame)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -41,6 +46,8 @@ class NearPair:
     distance: int
     window: int              # index into phash.WINDOWS of the matching window
     window_of: int           # which image the window belongs to (a or b); the other is matched as a whole
+    inliers: int | None = None                 # geometric check; None when it was off
+    transform: tuple[float, ...] | None = None  # 2x3 row-major, a's pixels -> b's pixels
 
 
 @dataclass
@@ -50,19 +57,20 @@ class DuplicateResult:
     clusters: list[list[int]]       # components of size > 1 over exact + near links
     conflicts: list[dict]
     hashes: np.ndarray              # (N, len(WINDOWS)) uint64
+    candidates: int = 0             # hash-distance candidates before the geometric check
 
     def links(self) -> list[Link]:
         return self.exact + [Link(p.a, p.b, "near", p.distance) for p in self.near]
 
 
-def hash_manifest(manifest: Manifest, cache: str | os.PathLike | None = None,
+def hash_manifest(manifest: Manifest, cache: phash.DedupeCache | None = None,
                   progress: Callable[[Iterable], Iterable] | None = None) -> np.ndarray:
     items = [(s.sha256, manifest.image_path(s)) for s in manifest.samples]
-    return phash.hash_images(items, phash.HashCache(cache), progress=progress)
+    return phash.hash_images(items, cache, progress=progress)
 
 
-def near_pairs(hashes: np.ndarray, threshold: int, sha256: list[str] | None = None) -> list[NearPair]:
-    """Every pair (a < b) whose distance is <= threshold; pairs of identical bytes (exact duplicates) left out."""
+def candidate_pairs(hashes: np.ndarray, threshold: int, sha256: list[str] | None = None) -> list[NearPair]:
+    """Every pair (a < b) whose hash distance is <= threshold; pairs of identical bytes (exact duplicates) left out."""
     n, k = hashes.shape
     q, e, d = radius_pairs(hashes[:, 0], hashes.reshape(-1), threshold)
     j, w = e // k, e % k
@@ -71,7 +79,7 @@ def near_pairs(hashes: np.ndarray, threshold: int, sha256: list[str] | None = No
     # Keep the smallest distance per unordered pair (then the smaller window index: the full image first).
     a, b = np.minimum(q, j), np.maximum(q, j)
     order = np.lexsort((w, d, b, a))
-    a, b, d, w, q, j = a[order], b[order], d[order], w[order], q[order], j[order]
+    a, b, d, w, j = a[order], b[order], d[order], w[order], j[order]
     first = np.ones(len(a), dtype=bool)
     first[1:] = (a[1:] != a[:-1]) | (b[1:] != b[:-1])
     out = []
@@ -82,24 +90,73 @@ def near_pairs(hashes: np.ndarray, threshold: int, sha256: list[str] | None = No
     return out
 
 
+def verify_candidates(manifest: Manifest, candidates: list[NearPair], min_inliers: int,
+                      cache: phash.DedupeCache, progress: Callable[[Iterable], Iterable] | None = None
+                      ) -> list[NearPair]:
+    """The candidates that pass the geometric check, with their inliers and transform."""
+    import cv2
+
+    samples = manifest.samples
+    feats: dict[int, verify.Features] = {}
+
+    def features(i: int) -> verify.Features:
+        if i not in feats:
+            path = manifest.image_path(samples[i])
+            gray = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+            if gray is None:
+                raise DataError("image cannot be decoded", file=str(path),
+                                fix="re-run `dsops ingest` (it quarantines unreadable images) or remove the file")
+            feats[i] = verify.features(gray)
+        return feats[i]
+
+    out = []
+    for p in (progress(candidates, total=len(candidates), desc="check candidates") if progress else candidates):
+        sa, sb = samples[p.a].sha256, samples[p.b].sha256
+        key = cache.pair_key(sa, sb)
+        hit = cache.pairs.get(key)
+        flip = sa > sb  # stored in sha order (smaller sha first) so one entry serves either sample order
+        if hit is None:
+            lo, hi = (p.b, p.a) if flip else (p.a, p.b)
+            c = verify.check(features(lo), features(hi), phash.WINDOWS[p.window], p.window_of == hi)
+            cache.put_pair(key, c.to_list())
+        else:
+            c = verify.Check.from_list(hit)
+        if not c.confirmed(min_inliers):
+            continue
+        m = c.transform
+        if m is not None and flip:
+            m = tuple(float(x) for x in cv2.invertAffineTransform(np.array(m).reshape(2, 3)).reshape(-1))
+        out.append(replace(p, inliers=c.inliers, transform=m))
+    return out
+
+
 def find_duplicates(manifest: Manifest, config: DedupeConfig = DedupeConfig(), *,
                     hashes: np.ndarray | None = None, cache: str | os.PathLike | None = None,
                     progress: Callable[[Iterable], Iterable] | None = None) -> DuplicateResult:
+    """``cache``: the sidecar file of hashes and pair checks (see phash.DedupeCache); ``hashes`` skips hashing."""
     samples = manifest.samples
+    store = phash.DedupeCache(cache)
     if hashes is None:
-        hashes = hash_manifest(manifest, cache, progress)
+        hashes = hash_manifest(manifest, store, progress)
     exact = exact_links(samples)
-    near = near_pairs(hashes, config.threshold, [s.sha256 for s in samples])
+    near = candidate_pairs(hashes, config.threshold, [s.sha256 for s in samples])
+    n_candidates = len(near)
+    if config.verify:
+        near = verify_candidates(manifest, near, config.min_inliers, store, progress)
+    store.save()
     links = exact + [Link(p.a, p.b, "near", p.distance) for p in near]
     clusters = [c for c in build_groups(len(samples), links) if len(c) > 1]
     conflicts = label_conflicts(samples, exact, near, config.conflict_iou, manifest.classes)
-    return DuplicateResult(exact, near, clusters, conflicts, hashes)
+    return DuplicateResult(exact, near, clusters, conflicts, hashes, n_candidates)
 
 
 # --- label conflicts ----------------------------------------------------------------------------------------------
 
-def _normalized(sample: Sample, window: tuple[float, float, float, float] = (0, 0, 1, 1)) -> list[tuple]:
-    """Boxes as (cls, x1, y1, x2, y2) in [0, 1] of ``window`` of the image (a crop's own frame)."""
+def _normalized(sample: Sample, window: tuple[float, float, float, float] = (0, 0, 1, 1), *,
+                pixels: bool = False) -> list[tuple]:
+    """Boxes as (cls, x1, y1, x2, y2) in [0, 1] of ``window`` of the image (a crop's own frame), or in pixels."""
+    if pixels:
+        return [(b.cls, *b.xyxy) for b in sample.boxes]
     x0, y0, x1, y1 = window
     ww, wh = (x1 - x0) * sample.width, (y1 - y0) * sample.height
     ox, oy = x0 * sample.width, y0 * sample.height
@@ -133,16 +190,34 @@ def compare_boxes(a: list[tuple], b: list[tuple], min_iou: float) -> dict | None
             "class_pairs": [list(c) for c in class_diff]}
 
 
+def _mapped(sample: Sample, m: tuple[float, ...]) -> list[tuple]:
+    """Boxes of ``sample`` carried through the 2x3 transform ``m``, as the bounding boxes of their corners."""
+    out = []
+    for b in sample.boxes:
+        xs, ys = [], []
+        for x, y in ((b.x1, b.y1), (b.x2, b.y1), (b.x1, b.y2), (b.x2, b.y2)):
+            xs.append(m[0] * x + m[1] * y + m[2])
+            ys.append(m[3] * x + m[4] * y + m[5])
+        out.append((b.cls, min(xs), min(ys), max(xs), max(ys)))
+    return out
+
+
 def label_conflicts(samples: list[Sample], exact: list[Link], near: list[NearPair], min_iou: float,
                     classes: list[str]) -> list[dict]:
+    """Duplicate pairs whose boxes disagree, each compared in one frame (b's pixels, or a shared crop window)."""
     out = []
-    checks = [(l.a, l.b, "exact", None, (0, 0, 1, 1), None) for l in exact]
-    checks += [(p.a, p.b, "near", p.distance, phash.WINDOWS[p.window], p.window_of) for p in near]
-    for a, b, reason, dist, window, window_of in checks:
+    checks = [(l.a, l.b, "exact", None, None) for l in exact] + [(p.a, p.b, "near", p.distance, p) for p in near]
+    for a, b, reason, dist, p in checks:
         sa, sb = samples[a], samples[b]
-        # The whole of one image matched a window of the other: compare boxes in that window's frame.
-        na = _normalized(sa, window if window_of == a else (0, 0, 1, 1))
-        nb = _normalized(sb, window if window_of == b else (0, 0, 1, 1))
+        if p is None:
+            na, nb = _normalized(sa), _normalized(sb)
+        elif p.transform is not None:
+            na, nb = _mapped(sa, p.transform), _normalized(sb, (0, 0, 1, 1), pixels=True)
+        else:
+            # The whole of one image matched a window of the other: compare boxes in that window's frame.
+            window = phash.WINDOWS[p.window]
+            na = _normalized(sa, window if p.window_of == a else (0, 0, 1, 1))
+            nb = _normalized(sb, window if p.window_of == b else (0, 0, 1, 1))
         diff = compare_boxes(na, nb, min_iou)
         if diff is not None:
             diff["class_pairs"] = [[_cls(classes, x), _cls(classes, y)] for x, y in diff["class_pairs"]]
@@ -167,11 +242,13 @@ def dedupe_report(manifest: Manifest, result: DuplicateResult, config: DedupeCon
     doc = {
         "kind": KIND, "schema_version": SCHEMA_VERSION, "manifest": manifest.name,
         "manifest_version": manifest.content_hash(),
-        "config": {**config.to_dict(), "hash": phash.HASH_VERSION, "windows": [list(w) for w in phash.WINDOWS]},
+        "config": {**config.to_dict(), "hash": phash.HASH_VERSION, "verify_recipe": verify.VERIFY_VERSION,
+                   "windows": [list(w) for w in phash.WINDOWS]},
         "summary": {
             "images": len(samples),
             "exact_groups": len(exact_sets),
             "exact_extra_copies": sum(len(v) - 1 for v in exact_sets.values()),
+            "candidates": result.candidates,
             "near_pairs": len(result.near),
             "clusters": len(result.clusters),
             "clustered_images": sum(len(c) for c in result.clusters),
@@ -183,8 +260,10 @@ def dedupe_report(manifest: Manifest, result: DuplicateResult, config: DedupeCon
                                                             minlength=config.threshold + 1)],
         "clusters": [{"id": i, "size": len(c), "members": [samples[m].key for m in c]}
                      for i, c in enumerate(sorted(result.clusters, key=lambda c: (-len(c), c[0])))],
+        "conflict_kinds": dict(sorted(Counter(c["kind"] for c in result.conflicts).items())),
         "pairs": [{"a": samples[p.a].key, "b": samples[p.b].key, "reason": "near", "distance": p.distance,
-                   "window": p.window, "window_of": samples[p.window_of].key} for p in result.near]
+                   "window": p.window, "window_of": samples[p.window_of].key,
+                   **({"inliers": p.inliers} if p.inliers is not None else {})} for p in result.near]
                  + [{"a": samples[l.a].key, "b": samples[l.b].key, "reason": "exact", "distance": 0}
                     for l in result.exact],
         "conflicts": result.conflicts,

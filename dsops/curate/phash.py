@@ -7,7 +7,8 @@ of WINDOWS, sub-rectangles a cropped copy is likely to equal (centre crops, and 
 Two images are near duplicates when either one's full-image hash is close to any window hash of the other.
 
 The cache is a JSON sidecar {sha256: [16-hex-digit hash per window]}, keyed by the image bytes' sha256 so renamed or
-moved images are not re-hashed, and stamped with HASH_VERSION so a change of the recipe invalidates it.
+moved images are not re-hashed, and stamped with HASH_VERSION so a change of the recipe invalidates it. The same
+file keeps the geometric checks of candidate pairs (verify.py), keyed by both images' sha256.
 """
 from __future__ import annotations
 
@@ -28,8 +29,8 @@ WINDOWS: tuple[tuple[float, float, float, float], ...] = (
     (0.05, 0.0, 1.0, 1.0), (0.0, 0.0, 0.95, 1.0), (0.0, 0.05, 1.0, 1.0), (0.0, 0.0, 1.0, 0.95),  # one side
     (0.05, 0.05, 1.0, 1.0), (0.0, 0.05, 0.95, 1.0), (0.05, 0.0, 1.0, 0.95), (0.0, 0.0, 0.95, 0.95),  # corners
 )
-HASH_VERSION = "phash-dct8-w11-v1"
-CACHE_KIND = "dsops.phash-cache"
+HASH_VERSION = "phash-dct8-base128-w11-v1"
+CACHE_KIND = "dsops.dedupe-cache"
 
 
 def phash64(gray: np.ndarray) -> int:
@@ -42,12 +43,17 @@ def phash64(gray: np.ndarray) -> int:
     return int(np.packbits(bits).view(">u8")[0])
 
 
+BASE = 128  # every image is first area-resized to BASE x BASE; windows are cut from that (1 resize, not 11)
+
+
 def image_hashes(gray: np.ndarray) -> np.ndarray:
     """(len(WINDOWS),) uint64: pHash of every window of ``gray`` (H, W)."""
-    h, w = gray.shape[:2]
+    import cv2
+
+    base = cv2.resize(gray, (BASE, BASE), interpolation=cv2.INTER_AREA)
     out = np.empty(len(WINDOWS), dtype=np.uint64)
     for k, (x0, y0, x1, y1) in enumerate(WINDOWS):
-        crop = gray[int(round(y0 * h)):int(round(y1 * h)), int(round(x0 * w)):int(round(x1 * w))]
+        crop = base[round(y0 * BASE):round(y1 * BASE), round(x0 * BASE):round(x1 * BASE)]
         out[k] = phash64(crop)
     return out
 
@@ -62,43 +68,65 @@ def hash_file(path: str | os.PathLike) -> np.ndarray:
     return image_hashes(gray)
 
 
-class HashCache:
-    """sha256 -> window hashes, persisted as one JSON file written atomically."""
+class DedupeCache:
+    """Per-image hashes (by sha256) and per-pair geometric checks (by the two sha256), in one JSON sidecar.
+
+    Each part is stamped with its recipe version; a part whose version differs is dropped, not trusted.
+    """
 
     def __init__(self, path: str | os.PathLike | None):
+        from dsops.curate.verify import VERIFY_VERSION
+
         self.path = Path(path) if path else None
-        self.entries: dict[str, np.ndarray] = {}
+        self.verify_version = VERIFY_VERSION
+        self.hashes: dict[str, np.ndarray] = {}
+        self.pairs: dict[str, list] = {}     # "shaA|shaB" (sorted) -> [inliers, 2x3 matrix A->B or None]
         self.dirty = False
         if self.path and self.path.is_file():
             try:
                 doc = json.loads(self.path.read_text(encoding="utf-8"))
             except json.JSONDecodeError as e:
-                raise DataError(f"hash cache is not JSON: {e.msg}", file=str(self.path),
+                raise DataError(f"dedupe cache is not JSON: {e.msg}", file=str(self.path),
                                 fix="delete the file; it is rebuilt on the next run") from None
-            if doc.get("kind") == CACHE_KIND and doc.get("version") == HASH_VERSION:
-                self.entries = {k: np.array([int(x, 16) for x in v], dtype=np.uint64)
-                                for k, v in doc.get("hashes", {}).items()}
+            if doc.get("kind") != CACHE_KIND:
+                raise DataError(f"not a dsops dedupe cache (kind={doc.get('kind')!r})", file=str(self.path),
+                                fix="point the cache option at a file of its own")
+            if doc.get("hash_version") == HASH_VERSION:
+                self.hashes = {k: np.array([int(x, 16) for x in v], dtype=np.uint64)
+                               for k, v in doc.get("hashes", {}).items()}
+            if doc.get("verify_version") == VERIFY_VERSION:
+                self.pairs = dict(doc.get("pairs", {}))
+
+    @staticmethod
+    def pair_key(sha_a: str, sha_b: str) -> str:
+        return "|".join(sorted((sha_a, sha_b)))
 
     def get(self, sha256: str) -> np.ndarray | None:
-        return self.entries.get(sha256)
+        return self.hashes.get(sha256)
 
     def put(self, sha256: str, hashes: np.ndarray) -> None:
-        self.entries[sha256] = hashes
+        self.hashes[sha256] = hashes
+        self.dirty = True
+
+    def put_pair(self, key: str, value: list) -> None:
+        self.pairs[key] = value
         self.dirty = True
 
     def save(self) -> None:
         if not (self.path and self.dirty):
             return
-        doc = {"kind": CACHE_KIND, "version": HASH_VERSION, "windows": [list(w) for w in WINDOWS],
-               "hashes": {k: [f"{int(x):016x}" for x in v] for k, v in sorted(self.entries.items())}}
+        doc = {"kind": CACHE_KIND, "hash_version": HASH_VERSION, "verify_version": self.verify_version,
+               "windows": [list(w) for w in WINDOWS],
+               "hashes": {k: [f"{int(x):016x}" for x in v] for k, v in sorted(self.hashes.items())},
+               "pairs": dict(sorted(self.pairs.items()))}
         atomic_write_json(self.path, doc, indent=None)
         self.dirty = False
 
 
-def hash_images(items: Sequence[tuple[str, Path]], cache: HashCache | None = None,
+def hash_images(items: Sequence[tuple[str, Path]], cache: DedupeCache | None = None,
                 progress: Callable[[Iterable], Iterable] | None = None) -> np.ndarray:
     """(N, len(WINDOWS)) uint64 for ``items`` = [(sha256, path)]; each distinct sha256 is hashed once."""
-    cache = cache or HashCache(None)
+    cache = cache or DedupeCache(None)
     out = np.empty((len(items), len(WINDOWS)), dtype=np.uint64)
     todo: dict[str, list[int]] = {}
     for i, (sha, path) in enumerate(items):
@@ -108,9 +136,8 @@ def hash_images(items: Sequence[tuple[str, Path]], cache: HashCache | None = Non
         else:
             todo.setdefault(sha, []).append(i)
     jobs = list(todo.items())
-    for sha, rows in (progress(jobs) if progress else jobs):
+    for sha, rows in (progress(jobs, total=len(jobs), desc="perceptual hashes") if progress else jobs):
         h = hash_file(items[rows[0]][1])
         cache.put(sha, h)
         out[rows] = h
-    cache.save()
     return out

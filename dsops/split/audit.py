@@ -13,12 +13,15 @@ from dsops.split.groups import Link
 
 
 def audit(samples: Sequence[Sample], links: Sequence[Link]) -> dict:
-    """``links``: exact and near links list pairs; sequence and group links are reported per straddling group."""
+    """``links``: exact and near links list pairs; sequence and group links are reported per straddling group.
+    Images without a split are left out."""
     pairs = []
     by_reason = Counter()
     straddling: dict[tuple[str, str], dict[int, None]] = defaultdict(dict)
     for link in links:
         sa, sb = samples[link.a], samples[link.b]
+        if sa.split is None or sb.split is None:
+            continue  # an image in no split (e.g. in neither of a dataset's lists) cannot leak
         if link.reason in ("exact", "near"):
             if sa.split != sb.split:
                 by_reason[link.reason] += 1

@@ -38,11 +38,20 @@ class SubsetTarget:
 
 @dataclass(frozen=True)
 class NearDuplicateConfig:
+    """Near-duplicate links for the split; the fields after ``enabled`` are dsops.curate.dedupe.DedupeConfig's."""
+
     enabled: bool = True
-    threshold: int = 8         # Hamming distance (of 64 bits) at or under which two images are near duplicates
+    threshold: int = 10        # hash distance (of 64 bits) at or under which two images are candidates
+    verify: bool = True        # geometric check of candidates (ORB + RANSAC)
+    min_inliers: int = 30      # inliers that confirm a candidate
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+    def dedupe_config(self):
+        from dsops.curate.dedupe import DedupeConfig
+
+        return DedupeConfig(threshold=self.threshold, verify=self.verify, min_inliers=self.min_inliers)
 
 
 @dataclass(frozen=True)
@@ -94,8 +103,7 @@ class SplitConfig:
             seed=int(d.get("seed", base.seed)), subsets=subsets, subset_rules=rules,
             default_subset=d.get("default_subset", base.default_subset),
             sequence_pattern=d.get("sequence_pattern", base.sequence_pattern),
-            near_duplicates=NearDuplicateConfig(enabled=bool(nd.get("enabled", True)),
-                                                threshold=int(nd.get("threshold", NearDuplicateConfig.threshold))))
+            near_duplicates=NearDuplicateConfig(**{**NearDuplicateConfig().to_dict(), **nd}))
 
 
 def load_split_config(path: str | os.PathLike | None) -> SplitConfig:

@@ -88,8 +88,8 @@ def collect_links(manifest: Manifest, config: SplitConfig, *, hashes: np.ndarray
     links = exact_links(samples)
     dup = None
     if config.near_duplicates.enabled:
-        dup = dedupe.find_duplicates(manifest, dedupe.DedupeConfig(threshold=config.near_duplicates.threshold),
-                                     hashes=hashes, cache=cache, progress=progress)
+        dup = dedupe.find_duplicates(manifest, config.near_duplicates.dedupe_config(), hashes=hashes, cache=cache,
+                                     progress=progress)
         links = dup.links()
     links += sequence_links(samples, config.sequence_pattern)
     links += manifest_group_links(samples)
@@ -164,7 +164,7 @@ def split_manifest(manifest: Manifest, config: SplitConfig | None = None, *, has
         "source_split_audit": source_audit,
     }
     if dup is not None:
-        doc["near_duplicates"] = {"threshold": config.near_duplicates.threshold, "pairs": len(dup.near),
+        doc["near_duplicates"] = {"candidates": dup.candidates, "pairs": len(dup.near),
                                   "exact_links": len(dup.exact), "clusters": len(dup.clusters),
                                   "largest_cluster": max((len(c) for c in dup.clusters), default=0),
                                   "label_conflicts": len(dup.conflicts)}
@@ -237,3 +237,37 @@ def split_statistics(samples: list[Sample], classes: list[str]) -> dict:
             for k, v in sorted(sides.items(), key=lambda kv: order.get(kv[0], 9))}
     return {"counts": dict(sorted(counts.items())), "box_sizes": dict(sorted(sizes.items(), key=lambda kv: order.get(kv[0], 9))),
             "box_side_histogram": hist}
+
+
+def apply_list_splits(manifest: Manifest, lists: dict[str, str | os.PathLike], root: str | os.PathLike | None = None
+                      ) -> Manifest:
+    """Set each sample's split from a dataset's own list files (darknet train.txt / test.txt), matched by image
+    path; paths from another machine are resolved by file name under ``root`` (default: the list's folder)."""
+    from dsops.formats import darknet
+
+    by_path = {os.path.realpath(manifest.image_path(s)): i for i, s in enumerate(manifest.samples)}
+    split_of: dict[int, str] = {}
+    for split, path in lists.items():
+        images, _ = darknet.read_list(path, root or Path(path).parent)
+        for img in images:
+            i = by_path.get(os.path.realpath(img))
+            if i is None:
+                continue  # listed but not in the manifest (e.g. quarantined at ingest)
+            if split_of.get(i, split) != split:
+                raise DataError(f"{manifest.samples[i].image} is in both the {split_of[i]} and the {split} list",
+                                file=str(path), fix="a dataset's own lists should not overlap; fix the lists")
+            split_of[i] = split
+    if not split_of:
+        raise DataError("no image of the manifest is named in the list files", file=str(next(iter(lists.values()))),
+                        fix="pass the manifest of the same dataset, or --root where the listed images live")
+    return manifest.with_samples([s.replace(split=split_of.get(i)) for i, s in enumerate(manifest.samples)])
+
+
+def audit_split(manifest: Manifest, config: SplitConfig | None = None, *, cache: str | os.PathLike | None = None,
+                progress: Callable | None = None) -> dict:
+    """Leakage audit of the split a manifest already carries: every linked pair or group on two sides."""
+    config = config or SplitConfig()
+    links, dup = collect_links(manifest, config, cache=cache, progress=progress)
+    doc = audit(manifest.samples, links)
+    doc["split_counts"] = dict(sorted(Counter(str(s.split) for s in manifest.samples).items()))
+    return doc
