@@ -159,6 +159,7 @@ def run(config: IngestConfig, *, progress: bool = True) -> tuple[Manifest, Repor
     # a class map listing `classes` fixes the ids; otherwise classes no box uses are still kept (they have ids)
     manifest = Manifest(config.name, classes, sources, samples,
                         {"ingest": {"config": config.to_dict(), "counts": report.counts()}})
+    report.set_by_source(sources, samples)
     report.manifest_version = manifest.content_hash()
     report.elapsed_s = time.perf_counter() - t0
     return manifest, report

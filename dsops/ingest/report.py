@@ -57,6 +57,19 @@ class Report:
     duplicate_images: int = 0
     manifest_version: str | None = None
     elapsed_s: float | None = None
+    by_source: dict[str, dict] = field(default_factory=dict)  # per-source tallies (see set_by_source)
+
+    def set_by_source(self, sources, samples) -> None:
+        """Per-source counts (one source per subset in the paper's setup), from the accepted samples and the
+        quarantined images and dropped boxes already recorded."""
+        for src in sources:
+            acc = [s for s in samples if s.source == src.name]
+            q = sum(1 for x in self.quarantined if x.source == src.name)
+            self.by_source[src.name] = {
+                "format": src.format, "subset": src.subset, "root": src.root,
+                "images": {"seen": len(acc) + q, "accepted": len(acc), "quarantined": q},
+                "boxes": {"kept": sum(len(s.boxes) for s in acc),
+                          "dropped": sum(1 for d in self.dropped if d.source == src.name)}}
 
     @property
     def images_quarantined(self) -> int:
@@ -105,6 +118,8 @@ class Report:
              "quarantined": [q.to_dict() for q in self.quarantined],
              "dropped_boxes": [b.to_dict() for b in self.dropped],
              "findings": [{"source": src, **f.to_dict()} for src, f in self.findings]}
+        if self.by_source:
+            d["by_source"] = self.by_source
         if self.manifest_version:
             d["manifest_version"] = self.manifest_version
         if self.elapsed_s is not None:

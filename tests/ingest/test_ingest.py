@@ -35,6 +35,9 @@ def test_two_subsets_in_one_manifest_with_a_class_map(two_sources):
     assert sum(len(s.boxes) for s in m.samples) == 5
     assert {s.format for s in m.sources} == {"yolo", "voc"}  # auto-detected
     assert m.meta["ingest"]["config"]["class_map"]["merge"] == {"drone": ["drone1", "drone2", "drone3"]}
+    assert {k: (v["subset"], v["images"]["accepted"], v["boxes"]["kept"]) for k, v in r.by_source.items()} == {
+        "gen": ("generalization", 2, 2), "custom": ("custom", 2, 3)}
+    schema_validate(r.to_dict(), "validation-report")
 
 
 def test_report_balances_on_a_dataset_full_of_problems(yolo_ds, tmp_path):
