@@ -122,6 +122,8 @@ def pr_at_max_f1(samples: list[Sample], predictions: dict[str, Detections], nc: 
         k = np.searchsorted(-cc, -CONF_GRID, side="right")
         tp_at = np.where(k > 0, ctp[np.maximum(k - 1, 0)] if len(cc) else 0, 0)
         fp_at = np.where(k > 0, cfp[np.maximum(k - 1, 0)] if len(cc) else 0, 0)
+        if not len(cc):  # a class never predicted has precision 0 (not the empty-set 1), as the reference reports
+            continue
         p_curve[c] = np.where(tp_at + fp_at > 0, tp_at / np.maximum(tp_at + fp_at, 1), 1.0)
         r_curve[c] = tp_at / max(n_gt[c], 1)
     present = n_gt > 0

@@ -1,0 +1,81 @@
+"""`dsops train`: train a detector on a split manifest; a run folder with every artefact; --resume; torchrun."""
+from __future__ import annotations
+
+from dsops.cli import add_json_flag, emit
+
+NAME = "train"
+HELP = "train ADG-YOLO / YOLO11 / YOLOv8 on a split manifest (CPU, one GPU, or many through torchrun)"
+DESCRIPTION = """\
+Train on the manifest's train split, validate on its val split every epoch (COCO mAP through the deployment path),
+and write a run folder: run.json (config, manifest and split hashes, augmentation pipeline, versions, device,
+precision, seed), results.csv, last.pt / best.pt (fitness 0.1 mAP50 + 0.9 mAP50-95), train.log and plots.
+Defaults are the paper's (schemas/train-config.schema.json); --config YAML and flags override them.
+
+examples:
+  dsops train data/split.jsonl --out runs/adg --model adg-yolo --imgsz 320 --epochs 30
+  dsops train data/split.jsonl --out runs/adg --config train.yaml
+  dsops train data/split.jsonl --out runs/adg --resume          # continue a killed run
+  torchrun --nproc_per_node 4 -m dsops train data/split.jsonl --out runs/adg --batch 64
+"""
+
+
+def add_arguments(p) -> None:
+    p.add_argument("manifest", nargs="?", help="split manifest (.jsonl); with --resume, defaults to the run's")
+    p.add_argument("--out", required=True, help="run folder to create (or to continue with --resume)")
+    p.add_argument("--config", help="training config YAML (schemas/train-config.schema.json)")
+    p.add_argument("--resume", action="store_true", help="continue the run in --out from its last.pt")
+    p.add_argument("--model", help="adg-yolo | adg-yolo-c3ghost | adg-yolo-adown | yolo11n | yolov8n")
+    p.add_argument("--scale")
+    p.add_argument("--imgsz", type=int)
+    p.add_argument("--epochs", type=int)
+    p.add_argument("--batch", type=int, help="global batch size (split over torchrun processes)")
+    p.add_argument("--lr0", type=float)
+    p.add_argument("--workers", type=int)
+    p.add_argument("--device", help="auto | cpu | cuda | cuda:N")
+    p.add_argument("--threads", type=int, help="torch threads per process (default: all cores / processes)")
+    p.add_argument("--precision", choices=["auto", "fp32", "bf16", "fp16"])
+    p.add_argument("--augment", help="augmentation pipeline YAML (default pipelines/augment/default.yaml)")
+    p.add_argument("--seed", type=int)
+    p.add_argument("--max-train-images", type=int, dest="max_train_images")
+    p.add_argument("--subset", choices=["custom", "generalization"])
+    p.add_argument("--close-mosaic", type=int, dest="close_mosaic")
+    p.add_argument("--cache", action="store_true", default=None, help="keep decoded images in RAM")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars (one line per epoch)")
+    add_json_flag(p)
+
+
+OVERRIDES = ("model", "scale", "imgsz", "epochs", "batch", "lr0", "workers", "device", "threads", "precision", "augment", "seed",
+             "max_train_images", "subset", "close_mosaic", "cache")
+
+
+def run(args) -> int:
+    import json
+    from pathlib import Path
+
+    from dsops.core.errors import UsageError
+    from dsops.train.config import TrainConfig
+    from dsops.train.trainer import train
+
+    if args.resume:
+        given = [k for k in OVERRIDES if getattr(args, k) is not None] + (["config"] if args.config else [])
+        if given:
+            raise UsageError(f"--resume continues the run with its saved config; drop {', '.join(given)}",
+                             fix="start a new run (new --out) to change settings")
+        manifest = args.manifest or json.loads((Path(args.out) / "run.json").read_text())["manifest"]["path"]
+        cfg = TrainConfig()
+    else:
+        if not args.manifest:
+            raise UsageError("a manifest is required", fix="dsops train MANIFEST.jsonl --out RUN")
+        cfg = TrainConfig.from_yaml(args.config) if args.config else TrainConfig()
+        cfg = cfg.replace(**{k: getattr(args, k) for k in OVERRIDES})
+        manifest = args.manifest
+    summary = train(cfg, manifest, args.out, resume=args.resume, progress=not args.no_progress)
+    f = summary["final"]
+    emit(args, summary, f"run {summary['run']}: mAP50 {_f(f['mAP50'])} mAP50-95 {_f(f['mAP50_95'])} "
+                        f"P {_f(f['precision'])} R {_f(f['recall'])} ({summary['precision']}, "
+                        f"{_f(summary['img_s'], 1)} img/s)")
+    return 0
+
+
+def _f(v, d: int = 3) -> str:
+    return "—" if v is None else f"{v:.{d}f}"

@@ -1,0 +1,120 @@
+"""`dsops eval` as a function: weights + manifest split -> metrics, speed, model size; JSON, Markdown, predictions."""
+from __future__ import annotations
+
+import json
+import os
+import time
+from pathlib import Path
+
+import torch
+
+from dsops.core.errors import UsageError
+from dsops.core.io import atomic_open, atomic_write_json, atomic_write_text
+from dsops.core.manifest import Manifest
+from dsops.evaluate.metrics import evaluate
+from dsops.evaluate.predict import TorchBackend, predict
+from dsops.evaluate.report import markdown
+
+
+def resolve_weights(target: str | os.PathLike) -> tuple[Path, Path]:
+    """RUN folder or .pt -> (weights, folder the results go to)."""
+    p = Path(target)
+    if p.is_dir():
+        for name in ("best.pt", "last.pt"):
+            if (p / name).is_file():
+                return p / name, p
+        raise UsageError("run folder holds no best.pt or last.pt", file=str(p), fix="train first: `dsops train`")
+    if p.suffix == ".pt" and p.is_file():
+        return p, p.parent
+    raise UsageError("not a run folder or a .pt checkpoint", file=str(p), fix="pass RUN or RUN/best.pt")
+
+
+def manifest_of_run(weights_meta: dict, run_dir: Path) -> Path:
+    record = run_dir / "run.json"
+    if record.is_file():
+        return Path(json.loads(record.read_text(encoding="utf-8"))["manifest"]["path"])
+    raise UsageError("no manifest given and the run record is missing", file=str(record),
+                     fix="pass --manifest MANIFEST.jsonl")
+
+
+def evaluate_weights(target: str | os.PathLike, *, manifest: str | os.PathLike | None = None, split: str = "test",
+                     subset: str | None = None, imgsz: int | None = None, conf: float = 0.001, iou: float = 0.7,
+                     batch: int = 16, device: str = "auto", precision: str = "fp32", out_dir="run",
+                     progress: bool = True, paths: dict | None = None) -> dict:
+    """Evaluate RUN (its best.pt) or a checkpoint. ``out_dir``: "run" = the run folder, None = write nothing;
+    ``paths`` ({"json", "markdown", "predictions"}) names the three files explicitly instead."""
+    from dsops.models.flops import gflops, n_params
+    from dsops.train.checkpoint import load_model
+    from dsops.train.trainer import resolve_device, resolve_precision
+
+    weights, run_dir = resolve_weights(target)
+    out_dir = run_dir if out_dir == "run" else out_dir
+    dev = resolve_device(device)
+    prec = resolve_precision(precision, dev)
+    model, meta = load_model(weights, dev)
+    manifest_path = Path(manifest) if manifest else manifest_of_run(meta, run_dir)
+    m = Manifest.read(manifest_path)
+    if list(m.classes) != list(meta["names"]):
+        raise UsageError(f"manifest classes {m.classes} differ from the model's {meta['names']}",
+                         file=str(manifest_path), fix="evaluate on a manifest with the training classes")
+    samples = m.select(split=split, subset=subset)
+    if not samples:
+        raise UsageError(f"manifest has no samples in split {split!r}", file=str(manifest_path),
+                         fix="choose --split train|val|test, or split the manifest first")
+    imgsz = imgsz or int(meta["train_config"]["imgsz"])
+    backend = TorchBackend(model, dev, prec, channels_last=prec != "fp32")
+    predict(backend, m, samples[: min(2, len(samples))], imgsz, conf=conf, iou=iou, batch=1)  # warm-up
+    speed: dict = {}
+    t0 = time.time()
+    preds = predict(backend, m, samples, imgsz, conf=conf, iou=iou, batch=batch, speed=speed, progress=progress)
+    metrics = evaluate(samples, preds, m.classes, subsets=True)
+    report = {
+        "kind": "dsops.eval", "schema_version": 1, "weights": str(weights), "model": meta["model_config"]["name"],
+        "epoch": meta["epoch"], "manifest": {"path": str(manifest_path), "version": m.version}, "split": split,
+        "subset": subset, "imgsz": imgsz, "nms": {"conf": conf, "iou": iou}, "device": str(dev), "numerics": prec,
+        "threads": torch.get_num_threads(), "params": n_params(model), "gflops": gflops(model, imgsz),
+        "speed_ms": speed, "wall_s": time.time() - t0, **metrics,
+    }
+    if paths is None and out_dir is not None:
+        stem = f"eval-{split}" + (f"-{subset}" if subset else "")
+        out_dir = Path(out_dir)
+        paths = {"json": out_dir / f"{stem}.json", "markdown": out_dir / f"{stem}.md",
+                 "predictions": out_dir / "predictions.jsonl"}
+    if paths is not None:
+        report["files"] = write_eval(report, preds, samples, m, meta, paths)
+    return report
+
+
+def write_eval(report: dict, preds: dict, samples, manifest: Manifest, meta: dict, paths: dict) -> dict:
+    """Write the JSON report, its Markdown table and predictions.jsonl to ``paths`` (json, markdown, predictions)."""
+    atomic_write_json(paths["json"], _clean(report))
+    atomic_write_text(paths["markdown"], markdown(report))
+    write_predictions(paths["predictions"], preds, samples, manifest, meta, report["split"], report["nms"]["conf"],
+                      report["nms"]["iou"])
+    return {k: str(v) for k, v in paths.items()}
+
+
+def write_predictions(path: Path, preds: dict, samples, manifest: Manifest, meta: dict, split: str | None,
+                      conf: float, iou: float) -> None:
+    """RUN/predictions.jsonl (schemas/predictions.schema.json): original-image pixels, one line per sample."""
+    header = {"kind": "dsops.predictions", "schema_version": 1, "manifest_version": manifest.version,
+              "classes": list(manifest.classes), "model": meta.get("path") or meta["model_config"]["name"],
+              "split": split, "conf_threshold": conf, "iou_threshold": iou}
+    with atomic_open(path, "w", encoding="utf-8", newline="\n") as f:
+        f.write(json.dumps(header) + "\n")
+        for s in samples:
+            d = preds[s.key]
+            boxes = [{"cls": int(c), "xyxy": [round(float(v), 3) for v in b], "conf": round(float(p), 5)}
+                     for b, p, c in zip(d.xyxy.tolist(), d.conf.tolist(), d.cls.tolist())]
+            f.write(json.dumps({"key": s.key, "boxes": boxes}) + "\n")
+
+
+def _clean(x):
+    """NaN -> None (JSON has no NaN)."""
+    if isinstance(x, dict):
+        return {k: _clean(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_clean(v) for v in x]
+    if isinstance(x, float) and x != x:
+        return None
+    return x

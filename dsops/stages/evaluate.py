@@ -1,0 +1,24 @@
+"""Evaluate a trained run on a split: COCO mAP, P/R, per class and subset, speed; report + predictions."""
+from __future__ import annotations
+
+KIND = "evaluate"
+INPUTS = ("run", "manifest")
+OUTPUTS = {"report": "report.json", "markdown": "report.md", "predictions": "predictions.jsonl"}
+PARAMS_SCHEMA = "stage-evaluate"
+CODE = ("dsops.evaluate", "dsops.train.checkpoint", "dsops.models", "dsops.inference", "torch",
+        "faster_coco_eval")
+DESCRIPTION = "score a run's best.pt on a split (COCO mAP50 / mAP50-95, P, R per class and subset, speed)"
+
+
+def run(params: dict, inputs: dict, outputs: dict) -> dict:
+    from dsops.evaluate.run import evaluate_weights
+
+    r = evaluate_weights(inputs["run"], manifest=inputs["manifest"], split=params.get("split", "test"),
+                         subset=params.get("subset"), imgsz=params.get("imgsz"), conf=params.get("conf", 0.001),
+                         iou=params.get("iou", 0.7), batch=params.get("batch", 16),
+                         precision=params.get("precision", "fp32"), progress=False,
+                         paths={"json": outputs["report"], "markdown": outputs["markdown"],
+                                "predictions": outputs["predictions"]})
+    out = {k: r[k] for k in ("split", "images", "instances", "mAP50", "mAP50_95", "precision", "recall")}
+    out["per_subset"] = {k: {"mAP50": v["mAP50"], "mAP50_95": v["mAP50_95"]} for k, v in r["per_subset"].items()}
+    return out

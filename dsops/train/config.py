@@ -1,0 +1,80 @@
+"""The training configuration: one dataclass, defaults = the paper's (ADG-YOLO, Drones 2025, 9, 707, Sec. 4.1),
+validated against ``schemas/train-config.schema.json`` and saved into every checkpoint and the run record."""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import asdict, dataclass
+
+from dsops.core.errors import UsageError
+from dsops.core.schema import load_config, validate
+
+
+@dataclass
+class TrainConfig:
+    # model and data
+    model: str = "adg-yolo"
+    scale: str | None = None
+    imgsz: int = 640
+    train_split: str = "train"
+    val_split: str = "val"
+    subset: str | None = None          # train / validate on one subset only ("custom" | "generalization")
+    max_train_images: int | None = None  # first N training samples (benchmarks, quick runs)
+    augment: str | None = None         # pipeline YAML; None = pipelines/augment/default.yaml
+    mosaic: float = 1.0                # probability of a 4-image mosaic per training image
+    close_mosaic: int = 10             # mosaic off for the last N epochs
+    cache: bool = False                # keep decoded, resized images in RAM
+    # schedule
+    epochs: int = 500
+    batch: int = 16                    # global batch (split over DDP ranks)
+    nbs: int = 64                      # nominal batch: gradients accumulate to it, weight decay scales with it
+    optimizer: str = "SGD"             # "SGD" | "AdamW"
+    lr0: float = 0.01
+    lrf: float = 0.01                  # final lr = lr0 * lrf, linear decay
+    momentum: float = 0.937
+    nesterov: bool = True
+    weight_decay: float = 5e-4         # on conv / linear weights only (not BN, not biases)
+    warmup_epochs: float = 3.0
+    warmup_momentum: float = 0.8
+    warmup_bias_lr: float = 0.1
+    clip_grad: float = 10.0            # max gradient norm
+    # loss
+    box: float = 7.5
+    cls: float = 0.5
+    dfl: float = 1.5
+    topk: int = 10
+    # EMA
+    ema_decay: float = 0.9999
+    ema_tau: float = 2000.0
+    # execution
+    device: str = "auto"               # "auto" | "cpu" | "cuda" | "cuda:N"
+    precision: str = "auto"            # "auto" | "fp32" | "bf16" | "fp16"; auto: fp16 AMP on CUDA, bf16 on AMX CPUs
+    channels_last: bool | None = None  # None: on when precision is bf16/fp16
+    workers: int = 2
+    threads: int | None = None         # torch intra-op threads (None: all cores of this process)
+    seed: int = 0
+    deterministic: bool = True
+    sync_bn: bool = False              # SyncBatchNorm under DDP
+    # validation
+    val_interval: int = 1              # validate every N epochs (always after the last)
+    val_conf: float = 0.001
+    val_iou: float = 0.7
+    plots: bool = True
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict, file: str | None = None) -> "TrainConfig":
+        validate(d, "train-config", file=file)
+        return cls(**d)
+
+    @classmethod
+    def from_yaml(cls, path) -> "TrainConfig":
+        return cls.from_dict(load_config(path, "train-config") or {}, file=str(path))
+
+    def replace(self, **changes) -> "TrainConfig":
+        changes = {k: v for k, v in changes.items() if v is not None}
+        unknown = set(changes) - {f.name for f in dataclasses.fields(self)}
+        if unknown:
+            raise UsageError(f"unknown training options {sorted(unknown)}", fix="see schemas/train-config.schema.json")
+        return TrainConfig.from_dict({**self.to_dict(), **changes})

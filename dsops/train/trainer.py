@@ -1,0 +1,366 @@
+"""The training loop: ``Trainer(cfg, manifest, run_dir).fit()``; ``resume=True`` continues a run from last.pt.
+
+Reproducibility: the model is initialised from ``seed``; every training item is a function of (seed, epoch,
+index) (see dsops.data.dataset); checkpoints are written at epoch ends with the raw and EMA weights, optimizer,
+scheduler and every RNG state. Resuming a killed run therefore redoes the interrupted epoch exactly, and on CPU with
+``deterministic: true`` ends with the same weights as a run that was never interrupted.
+"""
+from __future__ import annotations
+
+import math
+import os
+import random
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+from dsops.augment import build_compose, load_pipeline
+from dsops.augment.pipeline import serialize
+from dsops.core.errors import DataError, UsageError
+from dsops.core.io import atomic_write_json, atomic_write_text
+from dsops.core.manifest import Manifest
+from dsops.data import DetectionDataset, build_loader
+from dsops.evaluate.metrics import confusion_matrix, evaluate, fitness, pr_at_max_f1
+from dsops.evaluate.predict import TorchBackend, autocast, predict
+from dsops.train import distributed as D
+from dsops.train import plots
+from dsops.train.checkpoint import read_checkpoint, rng_state, save_checkpoint, set_rng_state
+from dsops.train.config import TrainConfig
+from dsops.train.ema import ModelEMA, unwrap
+from dsops.train.loss import DetectionLoss, LossGains
+from dsops.train.optim import build_optimizer, lr_factor, warmup
+from dsops.train.record import (code_version, package_versions, read_results, split_hashes, write_results)
+
+
+def resolve_device(name: str) -> torch.device:
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if name.startswith("cuda") and not torch.cuda.is_available():
+        raise UsageError(f"device {name!r} asked for, but this torch build sees no CUDA GPU",
+                         fix="use device: cpu (or auto), or install a CUDA build of torch")
+    return torch.device(name)
+
+
+def cpu_has_amx() -> bool:
+    try:
+        return "amx_bf16" in Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return False
+
+
+def resolve_precision(precision: str, device: torch.device) -> str:
+    """auto: fp16 AMP on CUDA (bf16 where supported), bf16 autocast on CPUs with AMX, else fp32."""
+    if precision != "auto":
+        if precision == "fp16" and device.type != "cuda":
+            raise UsageError("precision fp16 needs a CUDA device", fix="use bf16 or fp32 on CPU")
+        return precision
+    if device.type == "cuda":
+        return "bf16" if torch.cuda.is_bf16_supported() else "fp16"
+    return "bf16" if cpu_has_amx() else "fp32"
+
+
+def seed_everything(seed: int, deterministic: bool, device: torch.device) -> None:
+    random.seed(seed)
+    np.random.seed(seed)
+    torch.manual_seed(seed)
+    if deterministic:
+        if device.type == "cuda":
+            os.environ.setdefault("CUBLAS_WORKSPACE_CONFIG", ":4096:8")
+            torch.backends.cudnn.benchmark = False
+        # warn_only: a few CUDA kernels (e.g. upsample backward) have no deterministic variant; CPU ones do.
+        torch.use_deterministic_algorithms(True, warn_only=device.type == "cuda")
+
+
+class Trainer:
+    def __init__(self, cfg: TrainConfig, manifest_path: str | os.PathLike, run_dir: str | os.PathLike, *,
+                 resume: bool = False, progress: bool = True):
+        self.run_dir = Path(run_dir)
+        self.manifest_path = Path(manifest_path)
+        self.resume_ckpt = None
+        if resume:
+            last = self.run_dir / "last.pt"
+            if not last.is_file():
+                raise UsageError("nothing to resume", file=str(last), fix="start the run without --resume")
+            self.resume_ckpt = read_checkpoint(last)
+            cfg = TrainConfig.from_dict(self.resume_ckpt["train_config"])
+        elif (self.run_dir / "last.pt").exists():
+            raise UsageError("run folder already holds a run", file=str(self.run_dir),
+                             fix="pass --resume to continue it, or choose a new --out folder")
+        self.cfg, self.progress = cfg, progress
+        self.device = resolve_device(cfg.device)
+        self.dist = D.init_distributed(self.device)
+        if self.dist.enabled and self.device.type == "cuda":
+            self.device = torch.device("cuda", self.dist.local_rank)
+            torch.cuda.set_device(self.device)
+        if cfg.batch % self.dist.world:
+            raise UsageError(f"batch {cfg.batch} does not split over {self.dist.world} processes",
+                             fix="choose a global batch that is a multiple of the process count")
+        self.precision = resolve_precision(cfg.precision, self.device)
+        self.channels_last = cfg.channels_last if cfg.channels_last is not None else self.precision != "fp32"
+        torch.set_num_threads(cfg.threads or max(1, (os.cpu_count() or 1) // self.dist.world))
+        seed_everything(cfg.seed, cfg.deterministic, self.device)
+        self._setup_data()
+        self._setup_model()
+        self.rows: list[dict] = []
+        self.start_epoch, self.best_fitness = 0, -1.0
+        if self.resume_ckpt is not None:
+            self._restore(self.resume_ckpt)
+
+    # --- setup ----------------------------------------------------------------------------------------------
+    def _setup_data(self) -> None:
+        cfg = self.cfg
+        self.manifest = Manifest.read(self.manifest_path)
+        self.names = list(self.manifest.classes)
+        train = self.manifest.select(split=cfg.train_split, subset=cfg.subset)
+        if cfg.max_train_images:
+            train = train[: cfg.max_train_images]
+        self.val_samples = self.manifest.select(split=cfg.val_split, subset=cfg.subset)
+        if not train:
+            raise DataError(f"manifest has no samples in split {cfg.train_split!r}"
+                            + (f" of subset {cfg.subset!r}" if cfg.subset else ""), file=str(self.manifest_path),
+                            fix="run `dsops split` first, or set train_split")
+        self.pipeline = load_pipeline(cfg.augment)
+        self.compose = build_compose(self.pipeline, seed=cfg.seed)
+        self.train_set = DetectionDataset(self.manifest, train, cfg.imgsz, augment=True, pipeline=self.compose,
+                                          mosaic=cfg.mosaic, seed=cfg.seed, cache=cfg.cache)
+        self.local_batch = cfg.batch // self.dist.world
+        self.loader = build_loader(self.train_set, batch=self.local_batch, workers=cfg.workers, shuffle=True,
+                                   seed=cfg.seed, rank=self.dist.rank, world=self.dist.world)
+
+    def _setup_model(self) -> None:
+        from dsops.models import build_model
+
+        cfg = self.cfg
+        model = build_model(cfg.model, nc=len(self.names), scale=cfg.scale).to(self.device)
+        if self.channels_last:
+            model = model.to(memory_format=torch.channels_last)
+        self.model_config = model.config.to_dict()
+        self.params = sum(p.numel() for p in model.parameters())
+        self.ema = ModelEMA(model, cfg.ema_decay, cfg.ema_tau)
+        if self.dist.enabled and cfg.sync_bn:
+            if self.device.type != "cuda":
+                raise UsageError("sync_bn needs CUDA devices (torch's SyncBatchNorm has no CPU kernel)",
+                                 fix="set sync_bn: false for CPU / gloo runs")
+            model = nn.SyncBatchNorm.convert_sync_batchnorm(model)
+        self.model = model
+        if self.dist.enabled:
+            self.model = nn.parallel.DistributedDataParallel(
+                model, device_ids=[self.device.index] if self.device.type == "cuda" else None)
+        self.accumulate = max(round(cfg.nbs / cfg.batch), 1)
+        wd = cfg.weight_decay * cfg.batch * self.accumulate / cfg.nbs
+        self.optimizer = build_optimizer(unwrap(self.model), cfg, wd)
+        self.lf = lr_factor(cfg)
+        self.scheduler = torch.optim.lr_scheduler.LambdaLR(self.optimizer, lr_lambda=self.lf)
+        self.scaler = torch.amp.GradScaler("cuda", enabled=self.precision == "fp16")
+        self.loss_fn = DetectionLoss(len(self.names), unwrap(self.model).stride.tolist(), unwrap(self.model).reg_max,
+                                     LossGains(cfg.box, cfg.cls, cfg.dfl), topk=cfg.topk).to(self.device)
+
+    def _restore(self, ckpt: dict) -> None:
+        unwrap(self.model).load_state_dict(ckpt["train_model"])
+        self.ema.load_state_dict(ckpt["ema"], ckpt["model"])
+        self.optimizer.load_state_dict(ckpt["optimizer"])
+        self.scheduler.load_state_dict(ckpt["scheduler"])
+        self.scaler.load_state_dict(ckpt["scaler"])
+        self.loader.generator.set_state(ckpt["rng"]["loader"])
+        set_rng_state(ckpt["rng"])
+        self.start_epoch = int(ckpt["epoch"]) + 1
+        self.best_fitness = float(ckpt["best_fitness"])
+        self.rows = [r for r in read_results(self.run_dir / "results.csv") if r["epoch"] <= ckpt["epoch"]]
+        record = self.run_dir / "run.json"
+        if self.manifest.content_hash() != ckpt["run"]["manifest_sha256"]:
+            raise DataError("the manifest changed since this run started", file=str(self.manifest_path),
+                            fix=f"resume with the manifest recorded in {record}, or start a new run")
+
+    # --- the loop -------------------------------------------------------------------------------------------
+    def fit(self) -> dict:
+        cfg = self.cfg
+        if self.dist.main:
+            self.run_dir.mkdir(parents=True, exist_ok=True)
+            self._write_record()
+        self.log(f"training {cfg.model} ({self.params / 1e6:.2f} M params) on {len(self.train_set)} images, "
+                 f"val {len(self.val_samples)}, imgsz {cfg.imgsz}, batch {cfg.batch} x {self.dist.world} proc, "
+                 f"{self.device} {self.precision}{' channels_last' if self.channels_last else ''}, "
+                 f"epochs {self.start_epoch}..{cfg.epochs - 1}")
+        metrics = {}
+        for epoch in range(self.start_epoch, cfg.epochs):
+            t0 = time.time()
+            losses, img_s = self.train_one_epoch(epoch)
+            last = epoch == cfg.epochs - 1
+            metrics = {}
+            if self.dist.main and self.val_samples and ((epoch + 1) % cfg.val_interval == 0 or last):
+                metrics = self.validate(final=last)
+            fit = fitness(metrics) if metrics else None
+            row = {"epoch": epoch, "time": time.time() - t0, "train/box": losses[0], "train/cls": losses[1],
+                   "train/dfl": losses[2], **{f"lr/pg{j}": g["lr"] for j, g in enumerate(self.optimizer.param_groups)},
+                   "metrics/precision": metrics.get("precision"), "metrics/recall": metrics.get("recall"),
+                   "metrics/mAP50": metrics.get("mAP50"), "metrics/mAP50-95": metrics.get("mAP50_95"),
+                   "fitness": fit, "img_s": img_s}
+            self.scheduler.step()
+            if self.dist.main:
+                self.rows.append(row)
+                write_results(self.run_dir / "results.csv", self.rows)
+                is_best = fit is not None and fit > self.best_fitness
+                if is_best:
+                    self.best_fitness = fit
+                self.save(epoch, metrics, is_best or (not self.val_samples and last))
+                self.log(_epoch_line(row, cfg.epochs))
+            D.barrier(self.dist)
+        if self.dist.main and cfg.plots:
+            plots.plot_results(self.rows, self.run_dir / "results.png")
+            plots.plot_labels(self.train_set.samples, self.names, self.run_dir / "labels.png")
+        summary = {"run": str(self.run_dir), "epochs": cfg.epochs, "best_fitness": self.best_fitness,
+                   "final": {k: metrics.get(k) for k in ("mAP50", "mAP50_95", "precision", "recall")},
+                   "img_s": self.rows[-1]["img_s"] if self.rows else None, "precision": self.precision}
+        D.cleanup(self.dist)
+        return summary
+
+    def train_one_epoch(self, epoch: int) -> tuple[list[float], float]:
+        cfg, model = self.cfg, self.model
+        model.train()
+        mosaic_on = epoch < cfg.epochs - cfg.close_mosaic
+        self.train_set.set_epoch(epoch, mosaic_on=mosaic_on)
+        self.loader.sampler.set_epoch(epoch)
+        nb = len(self.loader)
+        warmup_iters = max(round(cfg.warmup_epochs * nb), 100) if cfg.warmup_epochs > 0 else 0
+        mean = torch.zeros(3, device=self.device)
+        bar = self.loader
+        if self.progress and self.dist.main:
+            from tqdm import tqdm
+            bar = tqdm(self.loader, total=nb, desc=f"epoch {epoch + 1}/{cfg.epochs}", unit="batch", leave=False,
+                       dynamic_ncols=True)
+        self.optimizer.zero_grad(set_to_none=True)
+        seen, t0 = 0, time.time()
+        for i, (images, targets, _) in enumerate(bar):
+            it = i + nb * epoch
+            if it <= warmup_iters:
+                warmup(self.optimizer, cfg, it, warmup_iters, epoch, self.lf)
+            x = images.to(self.device, non_blocking=True).float().div_(255.0)
+            if self.channels_last:
+                x = x.contiguous(memory_format=torch.channels_last)
+            with autocast(self.device, self.precision):
+                feats = model(x)
+            loss, parts = self.loss_fn(feats, targets.to(self.device))
+            if self.dist.enabled:
+                loss = loss * self.dist.world  # DDP averages gradients over ranks; the reference sums over the batch
+            self.scaler.scale(loss).backward()
+            if (i + 1) % self.accumulate == 0 or i == nb - 1:
+                self.optimizer_step()
+            mean = (mean * i + parts) / (i + 1)
+            seen += len(images) * self.dist.world
+            if bar is not self.loader:
+                bar.set_postfix(box=f"{mean[0]:.3f}", cls=f"{mean[1]:.3f}", dfl=f"{mean[2]:.3f}",
+                                img_s=f"{seen / (time.time() - t0):.1f}")
+            if not torch.isfinite(parts).all():
+                raise FloatingPointError(f"loss is {parts.tolist()} at epoch {epoch} batch {i}; lower lr0 or "
+                                         "use precision fp32")
+        mean = D.all_reduce_mean(mean, self.dist)
+        return mean.tolist(), seen / max(time.time() - t0, 1e-9)
+
+    def optimizer_step(self) -> None:
+        self.scaler.unscale_(self.optimizer)
+        torch.nn.utils.clip_grad_norm_(self.model.parameters(), max_norm=self.cfg.clip_grad)
+        self.scaler.step(self.optimizer)
+        self.scaler.update()
+        self.optimizer.zero_grad(set_to_none=True)
+        self.ema.update(self.model)
+
+    def validate(self, final: bool = False) -> dict:
+        """EMA weights through the deployment path (letterbox, decoded head, shared NMS), COCO metrics."""
+        backend = TorchBackend(self.ema.module, self.device, self.precision, self.channels_last)
+        preds = predict(backend, self.manifest, self.val_samples, self.cfg.imgsz, conf=self.cfg.val_conf,
+                        iou=self.cfg.val_iou, batch=max(self.local_batch * 2, 1))
+        metrics = evaluate(self.val_samples, preds, self.names, subsets=True)
+        if final and self.cfg.plots:
+            pr = pr_at_max_f1(self.val_samples, preds, len(self.names))
+            plots.plot_pr(pr["curves"], self.names, self.run_dir / "pr_curve.png")
+            cm = confusion_matrix(self.val_samples, preds, len(self.names), conf=pr["conf"])
+            plots.plot_confusion(cm, self.names, self.run_dir / "confusion_matrix.png")
+        return metrics
+
+    # --- artefacts ------------------------------------------------------------------------------------------
+    def save(self, epoch: int, metrics: dict, is_best: bool) -> None:
+        rng = rng_state()
+        rng["loader"] = self.loader.generator.get_state()
+        ckpt = {"model_config": self.model_config, "model": self.ema.module.state_dict(), "names": self.names,
+                "epoch": epoch, "train_config": self.cfg.to_dict(),
+                "train_model": unwrap(self.model).state_dict(), "optimizer": self.optimizer.state_dict(),
+                "scheduler": self.scheduler.state_dict(), "scaler": self.scaler.state_dict(),
+                "ema": self.ema.state_dict(), "rng": rng, "best_fitness": self.best_fitness,
+                "metrics": _jsonable(metrics), "run": self.record_summary()}
+        save_checkpoint(self.run_dir / "last.pt", ckpt)
+        if is_best:
+            save_checkpoint(self.run_dir / "best.pt", ckpt)
+
+    def record_summary(self) -> dict:
+        return {"manifest_sha256": self.manifest.content_hash(), "precision": self.precision,
+                "channels_last": self.channels_last, "device": str(self.device), "world_size": self.dist.world}
+
+    def _write_record(self) -> None:
+        import yaml
+
+        record = {
+            "kind": "dsops.run", "schema_version": 1, "config": self.cfg.to_dict(),
+            "model_config": self.model_config, "params": self.params, "classes": self.names,
+            "manifest": {"path": str(self.manifest_path.resolve()), "name": self.manifest.name,
+                         "sha256": self.manifest.content_hash(), "version": self.manifest.version},
+            "splits": split_hashes(self.manifest), "train_images": len(self.train_set),
+            "val_images": len(self.val_samples),
+            "augment": {"source": self.pipeline.source, "pipeline": self.pipeline.to_dict(),
+                        "seed": self.cfg.seed, "albumentations": serialize(self.compose)},
+            "execution": {"device": str(self.device), "device_name": _device_name(self.device),
+                          "precision": self.precision, "channels_last": self.channels_last,
+                          "threads": torch.get_num_threads(), "world_size": self.dist.world,
+                          "workers": self.cfg.workers, "accumulate": self.accumulate,
+                          "deterministic": self.cfg.deterministic},
+            "seed": self.cfg.seed, "versions": package_versions(), "code": code_version(),
+            "started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+            "resumed_from_epoch": self.start_epoch if self.resume_ckpt is not None else None,
+        }
+        atomic_write_json(self.run_dir / "run.json", record)
+        atomic_write_text(self.run_dir / "augment.yaml", yaml.safe_dump(self.pipeline.to_dict(), sort_keys=False))
+        atomic_write_text(self.run_dir / "train-config.yaml", yaml.safe_dump(self.cfg.to_dict(), sort_keys=False))
+
+    def log(self, line: str) -> None:
+        if not self.dist.main:
+            return
+        print(line, flush=True)
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        with open(self.run_dir / "train.log", "a", encoding="utf-8") as f:
+            f.write(line + "\n")
+
+
+def _device_name(device: torch.device) -> str:
+    if device.type == "cuda":
+        return torch.cuda.get_device_name(device)
+    import platform
+
+    return platform.processor() or platform.machine()
+
+
+def _epoch_line(r: dict, epochs: int) -> str:
+    m = ""
+    if r["metrics/mAP50"] is not None:
+        m = (f"  P {r['metrics/precision']:.3f} R {r['metrics/recall']:.3f} mAP50 {r['metrics/mAP50']:.3f} "
+             f"mAP50-95 {r['metrics/mAP50-95']:.3f}")
+    return (f"epoch {int(r['epoch']) + 1}/{epochs}  box {r['train/box']:.3f} cls {r['train/cls']:.3f} "
+            f"dfl {r['train/dfl']:.3f}  lr {r['lr/pg1']:.5f}  {r['img_s']:.1f} img/s  {r['time']:.0f}s{m}")
+
+
+def _jsonable(x):
+    if isinstance(x, dict):
+        return {k: _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, (np.floating, np.integer)):
+        return x.item()
+    if isinstance(x, float) and math.isnan(x):
+        return None
+    return x
+
+
+def train(cfg: TrainConfig, manifest: str | os.PathLike, run_dir: str | os.PathLike, *, resume: bool = False,
+          progress: bool = True) -> dict:
+    return Trainer(cfg, manifest, run_dir, resume=resume, progress=progress).fit()
