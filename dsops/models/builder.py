@@ -74,13 +74,13 @@ def model_config(name: str, nc: int, scale: str | None = None):
 
 
 def build_model(name: str, nc: int, scale: str | None = None):
-    """Build a freshly initialised detector, e.g. ``build_model("adg-yolo", nc=4)``."""
+    """Build a freshly initialised DetectionModel (train mode), e.g. ``build_model("adg-yolo", nc=4)``."""
     from dsops.models.model import DetectionModel
 
     return DetectionModel(model_config(name, nc, scale))
 
 
-def build_model_from_config(config) -> "DetectionModel":  # noqa: F821
+def build_model_from_config(config):
     """Rebuild a network from ``ModelConfig.to_dict()`` (as saved in checkpoints) or a ModelConfig."""
     from dsops.models.model import DetectionModel, ModelConfig
 

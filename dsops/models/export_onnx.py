@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import copy
 import json
-import time
 import warnings
 from pathlib import Path
 
@@ -62,7 +61,7 @@ def export_model(model: nn.Module, head: str) -> nn.Module:
 
 
 def export_onnx(model: nn.Module, path: str | Path, imgsz: int | tuple[int, int] = 640, head: str = "rknn",
-                opset: int = 19, names: list[str] | None = None, simplify_check: bool = True) -> Path:
+                opset: int = 19, names: list[str] | None = None) -> Path:
     """Write ``model`` as ONNX to ``path`` (atomically) and return the path.
 
     ``imgsz`` is an int or (h, w), each a multiple of the largest stride (32)."""
@@ -82,7 +81,6 @@ def export_onnx(model: nn.Module, path: str | Path, imgsz: int | tuple[int, int]
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.export.tmp")
-    t0 = time.perf_counter()
     outs = output_names(head, len(model.stride), model.stride.tolist())
     try:
         with torch.no_grad(), warnings.catch_warnings():
@@ -109,7 +107,6 @@ def export_onnx(model: nn.Module, path: str | Path, imgsz: int | tuple[int, int]
     if len(data) < 2 * n_params:  # fp32 weights are 4 bytes each; far below that means the weights went missing
         raise RuntimeError(f"exported ONNX is implausibly small ({len(data)} bytes for {n_params} parameters)")
     atomic_write_bytes(path, data)
-    export_onnx.last_seconds = time.perf_counter() - t0  # for callers that log the export time
     return path
 
 

@@ -173,10 +173,6 @@ class DetectionModel(nn.Module):
     def reg_max(self) -> int:
         return self.config.reg_max
 
-    @property
-    def names(self) -> list[str]:
-        return [f"class{i}" for i in range(self.nc)]
-
     def _features(self, x: torch.Tensor) -> list[torch.Tensor]:
         """Run every layer but the head; returns the head's inputs."""
         y: list[torch.Tensor | None] = []
