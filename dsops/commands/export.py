@@ -1,0 +1,140 @@
+"""`dsops export onnx` (FP32 ONNX of a checkpoint) and `dsops export int8` (ORT INT8 + RKNN INT8 with a gate)."""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from dsops.cli import add_json_flag, emit
+from dsops.core.errors import UsageError
+
+NAME = "export"
+HELP = "export a trained model: FP32 ONNX, or INT8 for ONNX Runtime and the RK3588S NPU (with an accuracy gate)"
+DESCRIPTION = """Export a trained model.
+
+  dsops export onnx runs/adg/best.pt -o adg.onnx --imgsz 640 --head rknn
+  dsops export int8 runs/adg --manifest data/dronenet.jsonl -o exports/adg
+
+`int8` writes model-fp32.onnx, model-int8.onnx (ONNX Runtime QDQ) and model-rk3588-int8.rknn, evaluates all three
+on the same test images (the RKNN model in RKNN Toolkit 2's host simulator), prints one table, and writes
+export.json and MODEL_CARD.md. It exits 1 when an INT8 model loses more than --max-map50-drop mAP50 points.
+The RKNN step needs the isolated toolkit environment: `dsops rknn setup` once (or --no-rknn).
+"""
+
+
+def add_arguments(parser) -> None:
+    sub = parser.add_subparsers(dest="export_command", metavar="FORMAT", required=True)
+
+    p = sub.add_parser("onnx", help="FP32 ONNX of a checkpoint (rknn or decoded head)")
+    p.add_argument("weights", type=Path, help="a .pt written by `dsops train`, or its run folder")
+    p.add_argument("-o", "--output", type=Path, required=True, help="the .onnx file to write")
+    p.add_argument("--imgsz", type=int, default=640, help="static square input side (default 640)")
+    p.add_argument("--head", choices=("rknn", "decoded"), default="rknn",
+                   help="rknn: nine raw maps for the NPU; decoded: [1, 4 + nc, A] boxes and scores")
+    p.add_argument("--opset", type=int, default=19)
+    add_json_flag(p)
+    p.set_defaults(_sub=_run_onnx)
+
+    q = sub.add_parser("int8", help="ORT INT8 + RKNN INT8 for the RK3588S, evaluated against FP32, gated on mAP50",
+                       description=DESCRIPTION, formatter_class=parser.formatter_class)
+    q.add_argument("run", type=Path, help="a run folder written by `dsops train` (its best.pt) or a .pt file")
+    q.add_argument("--manifest", type=Path, required=True, help="the split manifest (calibration and test images)")
+    q.add_argument("-o", "--output", type=Path, required=True, help="export folder to write")
+    q.add_argument("--config", type=Path, help="export settings YAML (schemas/stage-export.schema.json); "
+                                               "flags below override it")
+    q.add_argument("--imgsz", type=int)
+    g = q.add_argument_group("calibration")
+    g.add_argument("--calib-count", type=int, help="calibration images (default 20)")
+    g.add_argument("--calib-seed", type=int, help="seed of the draw (default 0)")
+    g.add_argument("--calib-strategy", choices=("random", "stratified"),
+                   help="random (default, as the paper) or stratified over classes, box sizes and brightness")
+    g.add_argument("--calib-split", choices=("train", "val", "test"), help="default val")
+    g = q.add_argument_group("ONNX Runtime INT8")
+    g.add_argument("--no-ort", action="store_true", help="skip the ONNX Runtime INT8 model")
+    g.add_argument("--ort-calibration", choices=("minmax", "percentile"))
+    g = q.add_argument_group("RKNN INT8")
+    g.add_argument("--no-rknn", action="store_true", help="skip the RKNN model (no toolkit environment needed)")
+    g.add_argument("--rknn-algorithm", choices=("normal", "mmse", "kl_divergence"), help="default normal")
+    g.add_argument("--rknn-hybrid", choices=("off", "auto"), help="auto: keep sensitive layers in float16")
+    g.add_argument("--rknn-env", help="the toolkit environment (default .dsops/rknn-env or $DSOPS_RKNN_ENV)")
+    g.add_argument("--rknn-python", help="an interpreter that already has rknn-toolkit2")
+    g.add_argument("--rknn-timeout", type=int, help="seconds the conversion may take (default 1800)")
+    g.add_argument("--rknn-analysis", action="store_true",
+                   help="also run the toolkit's per-layer accuracy_analysis (rknn/error_analysis.txt)")
+    g = q.add_argument_group("evaluation and gate")
+    g.add_argument("--eval-split", choices=("train", "val", "test"), help="default test")
+    g.add_argument("--eval-limit", type=int, help="evaluate a seeded subset of N images (stated in the table)")
+    g.add_argument("--max-map50-drop", type=float, help="mAP50 points INT8 may lose (default 1.0)")
+    add_json_flag(q)
+    q.set_defaults(_sub=_run_int8)
+
+
+def run(args) -> int:
+    return args._sub(args)
+
+
+def _run_onnx(args) -> int:
+    from dsops.export.int8 import resolve_weights
+    from dsops.models import export_onnx
+    from dsops.train.checkpoint import load_model
+
+    weights, _ = resolve_weights(args.weights)
+    model, meta = load_model(weights)
+    path = export_onnx(model, args.output, args.imgsz, head=args.head, opset=args.opset, names=meta.get("names"))
+    size = path.stat().st_size
+    emit(args, {"onnx": str(path), "bytes": size, "head": args.head, "imgsz": args.imgsz},
+         f"wrote {path} ({size / 1e6:.2f} MB, {args.head} head, {args.imgsz}x{args.imgsz}, opset {args.opset})")
+    return 0
+
+
+# (config section or None for the top level, config key, argparse dest) for flags that override the config file
+FLAG_KEYS = (
+    (None, "imgsz", "imgsz"), ("calib", "count", "calib_count"), ("calib", "seed", "calib_seed"),
+    ("calib", "strategy", "calib_strategy"), ("calib", "split", "calib_split"),
+    ("ort", "calibration", "ort_calibration"), ("rknn", "algorithm", "rknn_algorithm"),
+    ("rknn", "hybrid", "rknn_hybrid"), ("rknn", "env", "rknn_env"), ("rknn", "python", "rknn_python"),
+    ("rknn", "timeout_s", "rknn_timeout"), (None, "eval_split", "eval_split"), (None, "eval_limit", "eval_limit"),
+    (None, "max_map50_drop", "max_map50_drop"),
+)
+
+
+def config_from_args(args):
+    """The config file (if any) with the flags laid over it, as an ExportConfig."""
+    from dsops.core.schema import load_config, validate
+    from dsops.export.config import ExportConfig
+
+    d = (load_config(args.config, "stage-export") or {}) if args.config else {}
+    d = {k: (dict(v) if isinstance(v, dict) else v) for k, v in d.items()}
+
+    for section, key, flag in FLAG_KEYS:
+        value = getattr(args, flag)
+        if value is not None:
+            (d.setdefault(section, {}) if section else d)[key] = value
+    for section, flag in (("ort", "no_ort"), ("rknn", "no_rknn")):
+        if getattr(args, flag):
+            d.setdefault(section, {})["enabled"] = False
+    if args.rknn_analysis:
+        d.setdefault("rknn", {})["accuracy_analysis"] = True
+    validate(d, "stage-export", file=args.config)
+    return ExportConfig.from_dict(d)
+
+
+def _run_int8(args) -> int:
+    from dsops.export.int8 import export_int8
+
+    cfg = config_from_args(args)
+    if args.output.exists() and not args.output.is_dir():
+        raise UsageError("output exists and is not a folder", file=str(args.output), fix="pass a folder path")
+    log = (lambda line: print(line, file=sys.stderr)) if args.json else print
+    report = export_int8(args.run, args.manifest, args.output, cfg, log=log)
+    summary = [report.table, "", f"wrote {args.output}/export.json and MODEL_CARD.md"]
+    if report.manifest["warnings"]:
+        summary += [f"warning: {w}" for w in report.manifest["warnings"]]
+    emit(args, report.manifest, "\n".join(summary))
+    if report.failures:
+        print("dsops export: error: accuracy gate failed:\n  " + "\n  ".join(report.failures) + "\n"
+              "  next: rerun with --rknn-analysis for the toolkit's per-layer accuracy_analysis "
+              f"({args.output}/rknn/error_analysis.txt shows where the error enters), then try "
+              "--rknn-algorithm mmse, --rknn-hybrid auto, --calib-strategy stratified or --ort-calibration "
+              "percentile", file=sys.stderr)
+        return 1
+    return 0

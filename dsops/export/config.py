@@ -1,0 +1,113 @@
+"""Export settings as dataclasses: parsed from the stage params / CLI flags, saved into every export artefact."""
+from __future__ import annotations
+
+import copy
+from dataclasses import asdict, dataclass, field, fields
+
+from dsops.core.errors import UsageError
+
+CALIB_STRATEGIES = ("random", "stratified")
+ORT_CALIBRATION = ("minmax", "percentile")
+RKNN_ALGORITHMS = ("normal", "mmse", "kl_divergence")
+RKNN_HYBRID = ("off", "auto")
+TARGET_PLATFORM = "rk3588"  # the RK3588S is the same NPU (3 cores, 6 TOPS) and uses the rk3588 target
+
+
+@dataclass
+class CalibConfig:
+    count: int = 20                    # the paper calibrated on 20 validation images
+    seed: int = 0
+    strategy: str = "random"           # random | stratified (covers classes, box sizes and brightness)
+    split: str = "val"
+
+
+@dataclass
+class OrtConfig:
+    enabled: bool = True
+    calibration: str = "minmax"        # minmax | percentile
+    percentile: float = 99.999
+    opset: int = 19                    # per-channel QDQ needs opset >= 13
+    latency_runs: int = 20
+
+
+@dataclass
+class RknnConfig:
+    enabled: bool = True
+    target_platform: str = TARGET_PLATFORM
+    algorithm: str = "normal"          # normal | mmse | kl_divergence
+    hybrid: str = "off"                # off | auto (build(auto_hybrid=True) keeps sensitive layers in float16)
+    hybrid_cos_thresh: float = 0.98
+    optimization_level: int = 3
+    env: str | None = None             # the isolated environment folder (default .dsops/rknn-env)
+    python: str | None = None          # or a user-supplied interpreter that has rknn-toolkit2
+    timeout_s: int = 1800
+    accuracy_analysis: bool = False    # run the toolkit's per-layer accuracy_analysis on one held-out image
+
+
+@dataclass
+class ExportConfig:
+    imgsz: int = 640
+    calib: CalibConfig = field(default_factory=CalibConfig)
+    ort: OrtConfig = field(default_factory=OrtConfig)
+    rknn: RknnConfig = field(default_factory=RknnConfig)
+    eval_split: str = "test"
+    eval_limit: int | None = None      # None: every image of eval_split; N: a seeded subset of N (stated in the table)
+    cosine_images: int = 8             # held-out images for the per-output cosine check
+    min_cosine: float = 0.99
+    max_map50_drop: float = 1.0        # points of mAP50 (0-100 scale) INT8 may lose against FP32
+    conf: float = 0.001
+    iou: float = 0.7
+    max_det: int = 300
+
+    def to_dict(self) -> dict:
+        return copy.deepcopy(asdict(self))
+
+    @classmethod
+    def from_dict(cls, d: dict | None) -> "ExportConfig":
+        """Build from a (schema-validated) mapping; unknown keys are a UsageError naming the allowed ones."""
+        d = dict(d or {})
+        nested = {"calib": CalibConfig, "ort": OrtConfig, "rknn": RknnConfig}
+        kwargs = {}
+        for key, value in d.items():
+            if key in nested:
+                kwargs[key] = _sub(nested[key], value, key)
+            elif key in {f.name for f in fields(cls)}:
+                kwargs[key] = value
+            else:
+                raise UsageError(f"unknown export setting {key!r}",
+                                 fix=f"allowed: {', '.join(f.name for f in fields(cls))}")
+        cfg = cls(**kwargs)
+        cfg.check()
+        return cfg
+
+    def check(self) -> None:
+        def bad(msg: str, fix: str):
+            raise UsageError(msg, fix=fix)
+
+        if self.imgsz % 32 or self.imgsz < 64:
+            bad(f"imgsz {self.imgsz} is not a multiple of 32 (>= 64)", "use e.g. 320 or 640 (the largest stride is 32)")
+        if self.calib.strategy not in CALIB_STRATEGIES:
+            bad(f"calibration strategy {self.calib.strategy!r}", f"use one of {', '.join(CALIB_STRATEGIES)}")
+        if self.calib.count < 1:
+            bad(f"calibration count {self.calib.count} < 1", "the paper used 20")
+        if self.ort.calibration not in ORT_CALIBRATION:
+            bad(f"ORT calibration {self.ort.calibration!r}", f"use one of {', '.join(ORT_CALIBRATION)}")
+        if self.ort.opset < 13:
+            bad(f"opset {self.ort.opset} < 13", "per-channel QDQ at opset 12 writes a model ONNX Runtime cannot load; "
+                                                "use opset >= 13")
+        if self.rknn.algorithm not in RKNN_ALGORITHMS:
+            bad(f"RKNN algorithm {self.rknn.algorithm!r}", f"use one of {', '.join(RKNN_ALGORITHMS)}")
+        if self.rknn.hybrid not in RKNN_HYBRID:
+            bad(f"RKNN hybrid {self.rknn.hybrid!r}", f"use one of {', '.join(RKNN_HYBRID)}")
+        if self.eval_limit is not None and self.eval_limit < 1:
+            bad(f"eval_limit {self.eval_limit} < 1", "leave it unset to evaluate the whole split")
+
+
+def _sub(cls, value, key: str):
+    if not isinstance(value, dict):
+        raise UsageError(f"export setting {key!r} must be a mapping, got {type(value).__name__}")
+    names = {f.name for f in fields(cls)}
+    unknown = set(value) - names
+    if unknown:
+        raise UsageError(f"unknown {key} setting(s) {sorted(unknown)}", fix=f"allowed: {', '.join(sorted(names))}")
+    return cls(**value)

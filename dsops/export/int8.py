@@ -1,0 +1,251 @@
+"""`dsops export int8`: FP32 ONNX -> ORT INT8 and RKNN INT8 (RK3588S), evaluated side by side, gated on mAP50.
+
+Steps (each a function elsewhere in dsops.export; this module only orders them and writes the artefacts):
+  1. FP32 ONNX with the rknn head (dsops.models.export_onnx), static 1x3xIMGSZxIMGSZ.
+  2. Calibration list from the validation split (calibration.py), letterboxed as at inference (inputs.py).
+  3. Evaluation images (test split, or a seeded subset) through ORT FP32, ORT INT8 and the RKNN simulator; every
+     backend's raw outputs go through the same dsops.inference.postprocess_rknn and dsops.evaluate.evaluate.
+  4. Per-output cosine vs FP32 on held-out images (never calibration images), latency, sizes.
+  5. export.json (schemas/export-manifest.schema.json) and MODEL_CARD.md; the gate decides the exit status.
+"""
+from __future__ import annotations
+
+import shutil
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from dsops.core.errors import DataError, UsageError
+from dsops.core.io import atomic_write_json, atomic_write_text, sha256_file, sha256_json
+from dsops.core.manifest import Manifest
+from dsops.core.schema import validate
+from dsops.export import calibration, ort_int8
+from dsops.export.accuracy import CosineAccumulator, Row, format_table, gate, rows_with_deltas
+from dsops.export.config import ExportConfig
+from dsops.export.inputs import PreparedImage, prepare
+
+KIND = "dsops.export"
+SCHEMA_VERSION = 1
+FP32_NAME, ORT_NAME, RKNN_NAME = "model-fp32.onnx", "model-int8.onnx", "model-rk3588-int8.rknn"
+
+
+@dataclass
+class ExportReport:
+    manifest: dict           # what export.json holds
+    table: str               # the printed table
+    failures: list[str]      # gate failures (empty: passed)
+    out: Path
+
+    @property
+    def passed(self) -> bool:
+        return not self.failures
+
+
+def resolve_weights(run_or_weights: Path) -> tuple[Path, Path | None]:
+    """A run folder (its best.pt, else last.pt) or a .pt file -> (weights, run folder or None)."""
+    p = Path(run_or_weights)
+    if p.is_dir():
+        for name in ("best.pt", "last.pt"):
+            if (p / name).is_file():
+                return p / name, p
+        raise UsageError("run folder has no best.pt or last.pt", file=str(p),
+                         fix="pass the folder `dsops train` wrote, or a .pt file")
+    if not p.is_file():
+        raise UsageError("weights not found", file=str(p), fix="pass a run folder or a .pt written by `dsops train`")
+    return p, (p.parent if (p.parent / "run.json").is_file() else None)
+
+
+def eval_samples(manifest: Manifest, cfg: ExportConfig) -> list:
+    pool = sorted(manifest.select(split=cfg.eval_split), key=lambda s: s.key)
+    if not pool:
+        raise DataError(f"the manifest has no {cfg.eval_split!r} images to evaluate on", fix="run `dsops split`, or "
+                        "pass --eval-split val (then say so: calibration images are in it)")
+    if cfg.eval_limit and cfg.eval_limit < len(pool):
+        return calibration.select_random(pool, cfg.eval_limit, cfg.calib.seed)
+    return pool
+
+
+def export_int8(run_or_weights: Path, manifest_path: Path, out: Path, cfg: ExportConfig, *, log=print,
+                work_dir: Path | None = None) -> ExportReport:
+    from dsops.evaluate import evaluate
+    from dsops.models import export_onnx
+    from dsops.train.checkpoint import load_model
+
+    weights, run_dir = resolve_weights(run_or_weights)
+    manifest = Manifest.read(manifest_path)
+    model, meta = load_model(weights)
+    if model.nc != len(manifest.classes):
+        raise DataError(f"the model has {model.nc} classes, the manifest {len(manifest.classes)} "
+                        f"({', '.join(manifest.classes)})", file=str(manifest_path),
+                        fix="export with the manifest the model was trained on")
+    out.mkdir(parents=True, exist_ok=True)
+    t_start = time.monotonic()
+
+    fp32 = export_onnx(model, out / FP32_NAME, cfg.imgsz, head="rknn", opset=cfg.ort.opset, names=manifest.classes)
+    names = ort_int8.output_names(fp32)
+    log(f"export: FP32 ONNX {fp32} ({fp32.stat().st_size / 1e6:.2f} MB, {len(names)} outputs)")
+
+    calib_samples = calibration.select(manifest, cfg.calib, cfg.imgsz)
+    evals = eval_samples(manifest, cfg)
+    calib_keys = {s.key for s in calib_samples}
+    classes = manifest.classes
+    post = dict(conf=cfg.conf, iou=cfg.iou, max_det=cfg.max_det)
+
+    tmp_owner = None if work_dir else tempfile.TemporaryDirectory(prefix="dsops-export-")
+    work = Path(work_dir) if work_dir else Path(tmp_owner.name)
+    try:
+        calib = prepare(manifest, calib_samples, cfg.imgsz, work / "calib", verify_sha256=True)
+        evalp = prepare(manifest, evals, cfg.imgsz, work / "eval")
+        held = [i for i, im in enumerate(evalp) if im.key not in calib_keys][:cfg.cosine_images]
+        if not held:
+            raise DataError("no held-out evaluation image for the cosine check (all are calibration images)",
+                            fix="evaluate on the test split (--eval-split test)")
+        log(f"export: calibration {len(calib)} {cfg.calib.split} images ({cfg.calib.strategy}, seed "
+            f"{cfg.calib.seed}); evaluation {len(evalp)} {cfg.eval_split} images; cosine on {len(held)} held out")
+
+        from dsops.inference import postprocess_rknn
+
+        # FP32 reference
+        ref: dict[int, list] = {}
+        dets = {}
+        for i, (im, outs) in enumerate(ort_int8.run_outputs(fp32, evalp)):
+            outs = ort_int8.as_float32(outs)
+            dets[im.key] = postprocess_rknn(outs, im.lb, **post)
+            if i in held:
+                ref[i] = outs
+        m = evaluate(evals, dets, classes, subsets=False)
+        rows_fp32 = Row("ONNX FP32 (ORT)", FP32_NAME, 100 * m["mAP50"], 100 * m["mAP50_95"],
+                        size_mb=_mb(fp32), latency_ms=ort_int8.latency_ms(fp32, evalp[held[0]], cfg.ort.latency_runs),
+                        latency_note="(host CPU, 1 thread)")
+        quantization: dict = {}
+        cosine: dict = {}
+        others: list[Row] = []
+        artefacts = {"fp32_onnx": _artefact(fp32, out)}
+
+        if cfg.ort.enabled:
+            int8 = out / ORT_NAME
+            t = time.monotonic()
+            quantization["onnxruntime"] = ort_int8.quantize(fp32, int8, calib, cfg.ort)
+            log(f"export: ORT INT8 {int8} ({_mb(int8):.2f} MB, {time.monotonic() - t:.1f} s)")
+            m, cosine["onnxruntime"] = _score(
+                ((im, ort_int8.as_float32(outs)) for im, outs in ort_int8.run_outputs(int8, evalp)),
+                evals, classes, post, ref, names)
+            others.append(Row("ONNX INT8 (ORT QDQ)", ORT_NAME, 100 * m["mAP50"], 100 * m["mAP50_95"],
+                              size_mb=_mb(int8),
+                              latency_ms=ort_int8.latency_ms(int8, evalp[held[0]], cfg.ort.latency_runs),
+                              latency_note="(host CPU, 1 thread)",
+                              min_cosine=min(v["cosine"] for v in cosine["onnxruntime"].values())))
+            artefacts["ort_int8"] = _artefact(int8, out)
+
+        toolkit = {}
+        if cfg.rknn.enabled:
+            from dsops.export import rknn_convert, rknn_env
+
+            python = rknn_env.resolve_python(cfg.rknn.env, cfg.rknn.python)
+            toolkit = rknn_env.probe(python)
+            rk = out / RKNN_NAME
+            t = time.monotonic()
+            res = rknn_convert.convert(cfg.rknn, python, fp32, rk, [c.array for c in calib], work / "rknn",
+                                       [e.array for e in evalp],
+                                       [evalp[held[0]].array] if cfg.rknn.accuracy_analysis else [])
+            log(f"export: RKNN INT8 {rk} ({_mb(rk):.2f} MB, toolkit {res.toolkit_version}, "
+                f"{time.monotonic() - t:.1f} s with simulation)")
+            (out / "rknn").mkdir(exist_ok=True)
+            shutil.copyfile(res.log, out / "rknn" / "convert.log")
+            if res.analysis_dir and (res.analysis_dir / "error_analysis.txt").is_file():
+                shutil.copyfile(res.analysis_dir / "error_analysis.txt", out / "rknn" / "error_analysis.txt")
+            m, cosine["rknn"] = _score(((im, res.load_outputs(i)) for i, im in enumerate(evalp)),
+                                       evals, classes, post, ref, names)
+            quantization["rknn"] = {**res.settings, "toolkit_version": res.toolkit_version,
+                                    "calibration_images": len(calib)}
+            others.append(Row(f"RKNN INT8 {cfg.rknn.target_platform} (simulator)", RKNN_NAME, 100 * m["mAP50"],
+                              100 * m["mAP50_95"], size_mb=_mb(rk), latency_ms=None,
+                              latency_note="(simulator; time on the board)",
+                              min_cosine=min(v["cosine"] for v in cosine["rknn"].values()),
+                              extra={"simulator_s": res.timings_s.get("inference")}))
+            artefacts["rknn"] = _artefact(rk, out)
+    finally:
+        if tmp_owner:
+            tmp_owner.cleanup()
+
+    rows = rows_with_deltas(rows_fp32, others)
+    failures = gate(rows, cfg.max_map50_drop)
+    low_cos = [f"{backend}: {name} cosine {v['cosine']:.4f} < {cfg.min_cosine}"
+               for backend, per in cosine.items() for name, v in per.items() if v["cosine"] < cfg.min_cosine]
+    table = format_table(rows, len(evals), cfg.eval_split)
+    doc = _manifest(cfg, weights, run_dir, meta, manifest_path, manifest, calib, evals, held, evalp, rows, cosine,
+                    quantization, artefacts, toolkit, failures, low_cos, time.monotonic() - t_start)
+    validate(doc, "export-manifest")
+    atomic_write_json(out / "export.json", doc)
+    from dsops.export.card import model_card
+
+    atomic_write_text(out / "MODEL_CARD.md", model_card(doc))
+    return ExportReport(doc, table, failures, out)
+
+
+def _score(outputs, evals, classes, post, ref: dict, names) -> tuple[dict, dict]:
+    """(image, raw outputs) in evaluation order -> (metrics, per-output cosine vs the FP32 ``ref`` images)."""
+    from dsops.evaluate import evaluate
+    from dsops.inference import postprocess_rknn
+
+    acc = CosineAccumulator(names)
+    dets = {}
+    for i, (im, outs) in enumerate(outputs):
+        dets[im.key] = postprocess_rknn(outs, im.lb, **post)
+        if i in ref:
+            acc.add(ref[i], outs)
+    return evaluate(evals, dets, classes, subsets=False), acc.result()
+
+
+def _mb(p: Path) -> float:
+    return p.stat().st_size / 1e6
+
+
+def _artefact(p: Path, out: Path) -> dict:
+    return {"path": str(p.relative_to(out)), "sha256": sha256_file(p), "bytes": p.stat().st_size}
+
+
+def _manifest(cfg, weights, run_dir, meta, manifest_path, manifest, calib: list[PreparedImage], evals, held, evalp,
+              rows, cosine, quantization, artefacts, toolkit, failures, low_cos, seconds) -> dict:
+    from dsops.train.record import code_version, package_versions, split_hashes
+
+    run_record = None
+    if run_dir and (run_dir / "run.json").is_file():
+        import json
+
+        run_record = json.loads((run_dir / "run.json").read_text(encoding="utf-8"))
+    source = {"weights": str(Path(weights).resolve()), "weights_sha256": sha256_file(weights),
+              "run_dir": str(run_dir.resolve()) if run_dir else None,
+              "model": (meta.get("model_config") or {}).get("name"), "epoch": meta.get("epoch"),
+              "names": list(meta.get("names") or manifest.classes),
+              "trained_on": ({"manifest_sha256": run_record["manifest"]["sha256"], "splits": run_record["splits"]}
+                             if run_record else None)}
+    dataset = {"manifest": str(Path(manifest_path).resolve()), "name": manifest.name,
+               "sha256": manifest.content_hash(), "version": manifest.version, "splits": split_hashes(manifest)}
+    warnings = list(low_cos)
+    if run_record and run_record["manifest"]["sha256"] != dataset["sha256"]:
+        warnings.append("the manifest differs from the one the model was trained on (see source.trained_on)")
+    versions = package_versions()
+    return {
+        "kind": KIND, "schema_version": SCHEMA_VERSION,
+        "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "seconds": round(seconds, 1),
+        "code": code_version(), "source": source, "dataset": dataset, "config": cfg.to_dict(),
+        "calibration": {"split": cfg.calib.split, "count": len(calib), "seed": cfg.calib.seed,
+                        "strategy": cfg.calib.strategy,
+                        "coverage": calibration.describe([s for s in manifest.samples
+                                                          if s.key in {c.key for c in calib}], manifest, cfg.imgsz),
+                        "images": [{"key": c.key, "image": c.image, "sha256": c.sha256} for c in calib]},
+        "evaluation": {"split": cfg.eval_split, "images": len(evals), "limit": cfg.eval_limit,
+                       "keys_sha256": sha256_json(sorted(s.key for s in evals)),
+                       "cosine_images": [evalp[i].key for i in held], "conf": cfg.conf, "iou": cfg.iou},
+        "artefacts": artefacts,
+        "toolkits": {"onnxruntime": versions.get("onnxruntime"), "onnx": versions.get("onnx"),
+                     "torch": versions.get("torch"), "numpy": versions.get("numpy"),
+                     "rknn_env": toolkit or None},
+        "quantization": quantization,
+        "results": [r.to_dict() for r in rows],
+        "cosine": cosine,
+        "gate": {"max_map50_drop": cfg.max_map50_drop, "passed": not failures, "failures": failures},
+        "warnings": warnings,
+    }

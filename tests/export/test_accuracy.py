@@ -1,0 +1,51 @@
+import numpy as np
+import pytest
+
+from dsops.export.accuracy import CosineAccumulator, Row, format_table, gate, rows_with_deltas
+from dsops.export.config import ExportConfig
+from dsops.core.errors import UsageError
+
+
+def test_cosine_is_per_output_over_all_images_and_keeps_the_worst_image():
+    rng = np.random.default_rng(0)
+    acc = CosineAccumulator(["a", "b"])
+    ref1, ref2 = [rng.normal(size=(1, 4, 3, 3)), rng.normal(size=(1, 1, 3, 3))], \
+        [rng.normal(size=(1, 4, 3, 3)), rng.normal(size=(1, 1, 3, 3))]
+    acc.add(ref1, [ref1[0] * 2.0, -ref1[1]])          # scaled copy: cosine 1; negated: -1
+    acc.add(ref2, [ref2[0] * 2.0, ref2[1]])
+    res = acc.result()
+    assert res["a"]["cosine"] == pytest.approx(1.0) and res["a"]["worst_image"] == pytest.approx(1.0)
+    assert res["b"]["worst_image"] == pytest.approx(-1.0)
+    a, b = np.concatenate([ref1[1].ravel(), ref2[1].ravel()]), np.concatenate([-ref1[1].ravel(), ref2[1].ravel()])
+    assert res["b"]["cosine"] == pytest.approx(float(a @ b / np.linalg.norm(a) / np.linalg.norm(b)), abs=1e-6)
+    with pytest.raises(ValueError, match="shape"):
+        acc.add(ref1, [ref1[0][:, :2], ref1[1]])
+
+
+def test_gate_fails_only_beyond_the_threshold():
+    fp32 = Row("fp32", None, 80.0, 50.0)
+    rows = rows_with_deltas(fp32, [Row("ort", None, 79.2, 49.0), Row("rknn", None, 78.5, 48.0)])
+    assert [r.d_mAP50 for r in rows] == [None, -0.8, -1.5]
+    assert gate(rows, 1.0) == ["rknn loses 1.50 mAP50 points against FP32 (limit 1.00)"]
+    assert gate(rows, 2.0) == []
+    table = format_table(rows, 10, "test")
+    assert "rknn" in table and "-1.50" in table and "10 test images" in table
+
+
+@pytest.mark.parametrize("bad, match", [({"imgsz": 100}, "multiple of 32"), ({"ort": {"opset": 12}}, "opset 12"),
+                                        ({"calib": {"strategy": "kmeans"}}, "strategy"),
+                                        ({"rknn": {"algoritm": "mmse"}}, "unknown rknn setting"),
+                                        ({"calibration": {}}, "unknown export setting")])
+def test_config_errors_name_the_setting(bad, match):
+    with pytest.raises(UsageError, match=match):
+        ExportConfig.from_dict(bad)
+
+
+def test_config_round_trips_and_matches_its_schema():
+    from dsops.core.schema import validate
+
+    cfg = ExportConfig.from_dict({"imgsz": 320, "calib": {"count": 10, "strategy": "stratified"},
+                                  "rknn": {"algorithm": "mmse"}})
+    d = cfg.to_dict()
+    validate(d, "stage-export")
+    assert ExportConfig.from_dict(d) == cfg and d["calib"]["seed"] == 0 and d["max_map50_drop"] == 1.0

@@ -1,0 +1,83 @@
+"""ONNX Runtime static INT8 on a real (untrained) network: the graph, its settings and its failure modes."""
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dsops.core.errors import DataError
+from dsops.core.manifest import Manifest
+from dsops.export import ort_int8
+from dsops.export.config import OrtConfig
+from dsops.export.inputs import prepare
+
+
+@pytest.fixture(scope="module")
+def fp32_and_calib(split_manifest, tmp_path_factory):
+    import torch
+
+    from dsops.models import build_model, export_onnx
+
+    torch.manual_seed(0)
+    tmp = tmp_path_factory.mktemp("ort")
+    fp32 = export_onnx(build_model("adg-yolo", nc=3).eval(), tmp / "m.onnx", imgsz=96, head="rknn")
+    m = Manifest.read(split_manifest)
+    calib = prepare(m, m.select(split="val")[:4], 96, tmp / "calib")
+    return fp32, calib, tmp
+
+
+def test_qdq_per_channel_uint8_activations(fp32_and_calib):
+    import onnx
+
+    fp32, calib, tmp = fp32_and_calib
+    int8 = tmp / "int8.onnx"
+    settings = ort_int8.quantize(fp32, int8, calib, OrtConfig())
+    assert settings["per_channel"] and settings["activations"] == "QUInt8" and settings["opset"] == 19
+    g = onnx.load(str(int8)).graph
+    ops = [n.op_type for n in g.node]
+    assert ops.count("QuantizeLinear") > 10 and ops.count("DequantizeLinear") > ops.count("QuantizeLinear")
+    inits = {i.name: i for i in g.initializer}
+    # weights: int8 with one scale per output channel; activations: uint8 zero points
+    axis_dq = [n for n in g.node if n.op_type == "DequantizeLinear" and n.input[0] in inits
+               and inits[n.input[0]].data_type == onnx.TensorProto.INT8 and len(inits[n.input[1]].dims) == 1]
+    assert axis_dq, "no per-channel weight DequantizeLinear"
+    q_zero = [inits[n.input[2]] for n in g.node if n.op_type == "QuantizeLinear" and len(n.input) > 2]
+    assert q_zero and all(z.data_type == onnx.TensorProto.UINT8 for z in q_zero)
+    assert int8.stat().st_size < fp32.stat().st_size / 2
+    outs = dict(ort_int8.run_outputs(int8, calib[:1]))
+    ref = dict(ort_int8.run_outputs(fp32, calib[:1]))
+    (o,), (r,) = outs.values(), ref.values()
+    assert [x.shape for x in o] == [x.shape for x in r] and len(o) == 9
+    # the box logits of a real network survive INT8 closely even untrained
+    a, b = r[0].ravel(), o[0].ravel()
+    assert float(a @ b / np.linalg.norm(a) / np.linalg.norm(b)) > 0.95
+    assert ort_int8.latency_ms(int8, calib[0], runs=2) > 0
+
+
+def test_percentile_calibration_on_a_near_constant_tensor_says_use_minmax(fp32_and_calib):
+    # untrained, this network has tensors whose float32 range is too narrow for ORT's 2048-bin histogram
+    fp32, calib, tmp = fp32_and_calib
+    with pytest.raises(DataError, match="percentile calibration failed") as e:
+        ort_int8.quantize(fp32, tmp / "p.onnx", calib[:2], OrtConfig(calibration="percentile", percentile=99.9))
+    assert "--ort-calibration minmax" in str(e.value)
+
+
+def test_opset_below_13_is_refused_before_quantizing(fp32_and_calib):
+    import onnx
+
+    fp32, calib, tmp = fp32_and_calib
+    proto = onnx.load(str(fp32))
+    for o in proto.opset_import:
+        if o.domain in ("", "ai.onnx"):
+            o.version = 12
+    old = tmp / "opset12.onnx"
+    onnx.save(proto, str(old))
+    with pytest.raises(DataError, match="opset 12; per-channel QDQ needs >= 13"):
+        ort_int8.quantize(old, tmp / "x.onnx", calib, OrtConfig())
+
+
+def test_an_unloadable_model_names_the_file(tmp_path):
+    bad = tmp_path / "bad.onnx"
+    bad.write_bytes(b"not onnx")
+    with pytest.raises(DataError, match="ONNX Runtime cannot load") as e:
+        ort_int8.session(bad)
+    assert str(bad) in str(e.value)
