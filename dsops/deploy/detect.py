@@ -10,18 +10,17 @@ camera index (wall-clock time). Output: JSON Lines (one line per frame, schemas/
 from __future__ import annotations
 
 import csv
-import io
 import json
 import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterator
+from typing import Callable, Iterator
 
 import numpy as np
 
 from dsops.core.errors import UsageError
-from dsops.deploy.camera import Camera, get_camera
+from dsops.deploy.camera import Camera
 from dsops.deploy.ranging import Ranger
 from dsops.deploy.tracker import Tracker, TrackerConfig
 
@@ -44,7 +43,7 @@ class Source:
     count: int | None          # None for cameras
     fps: float
     size: tuple[int, int] | None = None  # (w, h) when known up front
-    close: callable = lambda: None
+    close: Callable[[], None] = lambda: None
 
 
 def _read_rgb(path: Path) -> np.ndarray:

@@ -50,8 +50,6 @@ def test_estimate_and_classes(capsys):
 
 
 def test_torch_checkpoint_backend(tmp_path):
-    import torch  # noqa: F401
-
     from dsops.deploy.runtime import load_backend
     from dsops.models import build_model
     from dsops.train.checkpoint import save_checkpoint
