@@ -9,24 +9,26 @@ from dsops.deploy.ekf import H, BoxEKF, EKFConfig, transition
 filterpy = pytest.importorskip("filterpy.kalman")
 
 
-@pytest.mark.parametrize("fixed", [True, False])
-def test_equals_filterpy_to_1e9(fixed):
+@pytest.mark.parametrize("fixed,sv", [(True, False), (False, False), (False, True)])
+def test_equals_filterpy_to_1e9(fixed, sv):
     rng = np.random.default_rng(0)
-    cfg = EKFConfig()
+    cfg = EKFConfig(size_velocity=sv)
     z0 = np.array([100.0, 80.0, 40.0, 20.0])
     ekf = BoxEKF(z0, cfg, Q=np.diag([1, 1, 4, 4, 0.5, 0.5]) if fixed else None,
                  R=np.diag([4.0, 4.0, 2.0, 2.0]) if fixed else None)
-    kf = filterpy.KalmanFilter(dim_x=6, dim_z=4)
+    n = 8 if sv else 6
+    kf = filterpy.KalmanFilter(dim_x=n, dim_z=4)
     kf.x = ekf.x.copy()
     kf.P = ekf.P.copy()
-    kf.H = H.copy()
+    kf.H = ekf.H.copy()
+    assert sv or np.array_equal(kf.H, H)  # the paper's H
     t = 0.0
     truth = z0.copy()
     for step in range(200):
         dt = float(rng.choice([1 / 30, 2 / 30, 1 / 25, 0.1]))  # irregular / dropped frames
         t += dt
         truth = truth + np.array([30.0, -10.0, 0.5, 0.25]) * dt
-        kf.F = transition(dt)
+        kf.F = transition(dt, sv)
         kf.Q = ekf.Q_fixed if fixed else cfg.process_noise(dt, float(ekf.x[4]))
         kf.predict()
         ekf.predict(dt)
