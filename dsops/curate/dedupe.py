@@ -271,3 +271,31 @@ def dedupe_report(manifest: Manifest, result: DuplicateResult, config: DedupeCon
     if seconds is not None:
         doc["seconds"] = round(seconds, 3)
     return doc
+
+
+def contact_sheet(manifest: Manifest, pairs: list[tuple[str, str, str]], path: str | os.PathLike, *,
+                  cell: tuple[int, int] = (180, 130), max_rows: int = 16) -> None:
+    """A PNG of image pairs side by side with a caption each, to judge a threshold by eye.
+
+    ``pairs``: (sample key a, sample key b, caption)."""
+    import cv2
+
+    from dsops.core.io import atomic_write_bytes
+
+    by_key = {s.key: s for s in manifest.samples}
+    w, h = cell
+    rows = []
+    for a, b, caption in pairs[:max_rows]:
+        tiles = []
+        for key in (a, b):
+            img = cv2.imread(str(manifest.image_path(by_key[key])), cv2.IMREAD_COLOR)
+            tiles.append(cv2.resize(img, (w, h), interpolation=cv2.INTER_AREA) if img is not None
+                         else np.zeros((h, w, 3), np.uint8))
+        row = np.hstack([tiles[0], np.full((h, 4, 3), 255, np.uint8), tiles[1]])
+        bar = np.full((16, row.shape[1], 3), 255, np.uint8)
+        cv2.putText(bar, caption[:70], (3, 12), cv2.FONT_HERSHEY_SIMPLEX, 0.38, (0, 0, 0), 1, cv2.LINE_AA)
+        rows.append(np.vstack([bar, row, np.full((4, row.shape[1], 3), 255, np.uint8)]))
+    if not rows:
+        rows = [np.full((h, 2 * w + 4, 3), 255, np.uint8)]
+    ok, png = cv2.imencode(".png", np.vstack(rows))
+    atomic_write_bytes(path, png.tobytes())

@@ -1,7 +1,9 @@
 """Plant known near-duplicate copies into a dataset, to measure what the dedupe finds on *your* images.
 
 Each copy is a resized, recompressed or slightly cropped version of a chosen image, written beside the others
-with its boxes carried through the same transform, so the true pairs are known. `dsops dedupe --plant N` and
+with its boxes carried through the same transform, so the true pairs are known. Images with next to no structure
+(fewer than verify.FEATURELESS keypoints, e.g. an empty overcast sky) are not chosen: their perceptual hash is
+mostly noise, so whether a copy is found is luck, and a leaked copy of an empty sky teaches a detector nothing. `dsops dedupe --plant N` and
 benchmarks/dedupe.py report the recall on them and the clusters they would otherwise form.
 """
 from __future__ import annotations
@@ -69,13 +71,19 @@ def plant(manifest: Manifest, out_dir: str | os.PathLike, count: int, *, seed: i
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
+    from dsops.curate import verify
+
     rng = np.random.default_rng(seed)
-    picks = rng.choice(len(manifest.samples), size=min(count, len(manifest.samples)), replace=False)
+    order = rng.permutation(len(manifest.samples))
     added, pairs = [], []
-    for k, idx in enumerate(sorted(int(i) for i in picks)):
-        s = manifest.samples[idx]
+    for idx in order:
+        if len(added) == count:
+            break
+        s = manifest.samples[int(idx)]
         img = cv2.imread(str(manifest.image_path(s)), cv2.IMREAD_COLOR)
-        name = transforms[k % len(transforms)]
+        if len(verify.features(cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)).points) < verify.FEATURELESS:
+            continue
+        name = transforms[len(added) % len(transforms)]
         copy, boxes, quality = transform_image(img, s.boxes, name, rng)
         path = out_dir / f"{Path(s.image).stem}.{name}.jpg"
         cv2.imwrite(str(path), copy, [cv2.IMWRITE_JPEG_QUALITY, quality])
