@@ -98,8 +98,9 @@ def merge_tags(db_tags: Iterable[str], synced: Iterable[str], wanted: Iterable[s
 
 def build_dataset(manifest: Manifest, *, name: str | None = None, findings: Iterable = (),
                   db_dir=None) -> BuildResult:
-    """Create or refresh the persistent FiftyOne dataset for ``manifest``; returns what changed."""
-    start = time.perf_counter()
+    """Create or refresh the persistent FiftyOne dataset for ``manifest``; returns what changed.
+
+    ``seconds`` counts the build alone; starting the database is ``db["start_seconds"]``."""
     issues = issue_tags(findings, manifest)
     version = manifest.version
     wanted: dict[str, tuple[Sample, str, str, list[str]]] = {}
@@ -115,6 +116,7 @@ def build_dataset(manifest: Manifest, *, name: str | None = None, findings: Iter
                             fix="regenerate the manifest with dsops; keys must be unique")
         wanted[s.key] = (s, filepath, record, tags)
     db = fiftyone_db.connect(db_dir)
+    start = time.perf_counter()
     name = name or manifest.name
     ds = _open_or_create(name, manifest)
     keys, records, synced = ds.values(["key", "dsops_record", "dsops_synced_tags"]) if len(ds) else ([], [], [])
