@@ -15,6 +15,13 @@ drone first fits in 90 % of the frame width; the covered range is printed). Meas
   model-*        with --model: the detector's boxes (raw, EKF, EKF + size velocity), frames rendered and run
                  through the shared letterbox + post-processing
 The paper reports 4.18 % (0.5-5 m) and 2.40 % (2-50 m).
+
+A detector for the model-* columns must see drones from ~8 px to ~600 px wide after the letterbox (1920x1080
+frames shrink 3x at imgsz 640). A recipe on synthetic data (widths 14-400 px on 640x360 frames):
+    dsops synth data/rng --config synth.yaml      # synth.yaml: {num_images: 3000, image_size: [640, 360],
+                                                  #              width_px: [14, 400], formats: [voc], seed: 42}
+    dsops ingest data/rng/annotations --format voc --images data/rng/images --subset custom -o data/rng.jsonl
+    (split it), dsops train data/rng-split.jsonl --out runs/rng --imgsz 640, then --model runs/rng/best.pt
 """
 from __future__ import annotations
 
