@@ -42,11 +42,11 @@ def barrier(info: DistInfo) -> None:
         dist.barrier()
 
 
-def all_reduce_mean(t: torch.Tensor, info: DistInfo) -> torch.Tensor:
+def all_reduce_sum(t: torch.Tensor, info: DistInfo) -> torch.Tensor:
+    """Sum over ranks (no autograd: used for normalisers and logged values)."""
     if info.enabled:
-        t = t.clone()
+        t = t.detach().clone()
         dist.all_reduce(t)
-        t /= info.world
     return t
 
 

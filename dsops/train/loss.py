@@ -40,10 +40,14 @@ class DetectionLoss(nn.Module):
         ltrb = distri.view(b, a, 4, self.reg_max).softmax(-1) @ self.bins.to(distri.dtype)
         return ltrb_to_xyxy(ltrb, points)
 
-    def forward(self, feats: list[torch.Tensor], targets: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def forward(self, feats: list[torch.Tensor], targets: torch.Tensor, world: int = 1,
+                all_sum=None) -> tuple[torch.Tensor, torch.Tensor]:
         """feats: 3 maps (B, 4 reg_max + nc, H, W); targets (N, 6) [batch_idx, cls, x1, y1, x2, y2] input pixels.
 
-        Returns (total loss scaled by batch size, detached (3,) tensor of box, cls, dfl)."""
+        Returns (total loss scaled by the global batch, detached (3,) tensor of box, cls, dfl). Under DDP
+        (``world`` ranks, ``all_sum`` summing a tensor over them) every rank normalises by the *global* sum of
+        soft targets, so the ranks' terms add up to exactly the loss one process would compute on the whole
+        batch (summing the returned parts over ranks gives that process's parts)."""
         b = feats[0].shape[0]
         dev = feats[0].device
         x = torch.cat([f.float().flatten(2) for f in feats], 2).transpose(1, 2)    # (B, A, no), fp32 for the loss
@@ -54,7 +58,10 @@ class DetectionLoss(nn.Module):
         gt_labels, gt_boxes, gt_mask = pad_targets(targets, b, dev)
         asg = self.assigner(logits.detach().sigmoid(), pred_grid.detach() * stride, points * stride,
                             gt_labels, gt_boxes, gt_mask)
-        norm = asg.scores.sum().clamp(min=1.0)
+        norm = asg.scores.sum()
+        if all_sum is not None:
+            norm = all_sum(norm)
+        norm = norm.clamp(min=1.0)
 
         loss_cls = F.binary_cross_entropy_with_logits(logits, asg.scores, reduction="sum") / norm
         loss_box = torch.zeros((), device=dev)
@@ -68,7 +75,7 @@ class DetectionLoss(nn.Module):
             loss_dfl = (dfl(distri[asg.fg].view(-1, self.reg_max), ltrb.view(-1)).view(-1, 4).mean(-1)
                         * weight).sum() / norm
         parts = torch.stack((loss_box * self.gains.box, loss_cls * self.gains.cls, loss_dfl * self.gains.dfl))
-        return parts.sum() * b, parts.detach()
+        return parts.sum() * b * world, parts.detach()
 
 
 def dfl(logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:

@@ -242,9 +242,10 @@ class Trainer:
                 x = x.contiguous(memory_format=torch.channels_last)
             with autocast(self.device, self.precision):
                 feats = model(x)
-            loss, parts = self.loss_fn(feats, targets.to(self.device))
+            all_sum = (lambda t: D.all_reduce_sum(t, self.dist)) if self.dist.enabled else None
+            loss, parts = self.loss_fn(feats, targets.to(self.device), world=self.dist.world, all_sum=all_sum)
             if self.dist.enabled:
-                loss = loss * self.dist.world  # DDP averages gradients over ranks; the reference sums over the batch
+                loss = loss * self.dist.world  # DDP averages gradients over ranks; the loss is a sum over them
             self.scaler.scale(loss).backward()
             if (i + 1) % self.accumulate == 0 or i == nb - 1:
                 self.optimizer_step()
@@ -253,10 +254,10 @@ class Trainer:
             if bar is not self.loader:
                 bar.set_postfix(box=f"{mean[0]:.3f}", cls=f"{mean[1]:.3f}", dfl=f"{mean[2]:.3f}",
                                 img_s=f"{seen / (time.time() - t0):.1f}")
-            if not torch.isfinite(parts).all():
+            if not torch.isfinite(parts).all():  # raise, don't train on: the run stays resumable from last.pt
                 raise FloatingPointError(f"loss is {parts.tolist()} at epoch {epoch} batch {i}; lower lr0 or "
                                          "use precision fp32")
-        mean = D.all_reduce_mean(mean, self.dist)
+        mean = D.all_reduce_sum(mean, self.dist)  # each rank holds its share of the global batch's loss
         return mean.tolist(), seen / max(time.time() - t0, 1e-9)
 
     def optimizer_step(self) -> None:
