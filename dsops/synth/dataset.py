@@ -354,6 +354,12 @@ def _clip_task(args) -> list[dict]:
     return recs
 
 
+def _worker_init() -> None:
+    import cv2
+
+    cv2.setNumThreads(1)  # one process per core already; OpenCV's own pool would oversubscribe (and fork badly)
+
+
 def render_dataset(out_dir: str | os.PathLike, config: SynthConfig, *, workers: int = 1,
                    progress: bool = True) -> Path:
     """Render ``config`` into ``out_dir`` (created); returns the path of truth.json."""
@@ -373,7 +379,7 @@ def render_dataset(out_dir: str | os.PathLike, config: SynthConfig, *, workers: 
     if workers > 1:
         import multiprocessing as mp
 
-        with mp.get_context("fork").Pool(workers) as pool:
+        with mp.get_context("fork").Pool(workers, initializer=_worker_init) as pool:
             for r in pool.imap(fn, tasks, chunksize=max(1, len(tasks) // (workers * 8))):
                 records.extend(r if isinstance(r, list) else [r])
                 bar.update()
