@@ -73,6 +73,8 @@ def plant(manifest: Manifest, out_dir: str | os.PathLike, count: int, *, seed: i
     out_dir.mkdir(parents=True, exist_ok=True)
     from dsops.curate import verify
 
+    names = {src.name for src in manifest.sources}
+    source_name = next(n for n in ("planted", *(f"planted{k}" for k in range(2, 10_000))) if n not in names)
     rng = np.random.default_rng(seed)
     order = rng.permutation(len(manifest.samples))
     added, pairs = [], []
@@ -87,11 +89,11 @@ def plant(manifest: Manifest, out_dir: str | os.PathLike, count: int, *, seed: i
         copy, boxes, quality = transform_image(img, s.boxes, name, rng)
         path = out_dir / f"{Path(s.image).stem}.{name}.jpg"
         cv2.imwrite(str(path), copy, [cv2.IMWRITE_JPEG_QUALITY, quality])
-        sample = Sample(path.name, sha256_file(path), copy.shape[1], copy.shape[0], boxes, "planted", None,
+        sample = Sample(path.name, sha256_file(path), copy.shape[1], copy.shape[0], boxes, source_name, None,
                         s.subset, None, None, ("planted",))
         added.append(sample)
         pairs.append(Planted(s.key, sample.key, name))
-    source = Source("planted", str(out_dir), "manifest",
+    source = Source(source_name, str(out_dir), "manifest",
                     manifest.source(manifest.samples[0].source).subset if manifest.samples else None)
     planted = Manifest(manifest.name, list(manifest.classes), list(manifest.sources) + [source],
                        list(manifest.samples) + added, dict(manifest.meta))

@@ -14,9 +14,11 @@ from dsops.core.errors import UsageError
 
 PAPER_TEST = {"custom": 534 / 2670, "generalization": 301 / 2664}
 
-# A frame of a video or image sequence: ``clip12_000341.jpg`` -> group ``clip12``. Underscore plus at least three
-# digits, so stock-photo ids such as ``...-260nw-438990676`` (a dash) are not read as frame numbers.
-DEFAULT_SEQUENCE_PATTERN = r"^(?P<group>.+)_(?P<frame>\d{3,})$"
+# A frame of a video or image sequence: ``clip12_000341.jpg`` -> group ``clip12``, ``DJI_0042_000017.jpg`` ->
+# ``DJI_0042``. The clip name must end in a digit and the frame number follow an underscore, so still-photo names
+# (``IMG_1234.jpg``, dsops synth's ``synth_000012.jpg``) and stock-photo ids (``...-260nw-438990676``) are not
+# taken for frames of one clip.
+DEFAULT_SEQUENCE_PATTERN = r"^(?P<group>.*\d)_(?P<frame>\d{3,})$"
 
 
 @dataclass(frozen=True)
