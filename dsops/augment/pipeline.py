@@ -10,6 +10,7 @@ from __future__ import annotations
 import copy
 import difflib
 import os
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -63,10 +64,17 @@ def build_compose(pipeline: AugmentPipeline, seed: int | None = None):
         if "p" in t:
             kwargs["p"] = t["p"]
         try:
-            transforms.append(cls(**kwargs))
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                transforms.append(cls(**kwargs))
         except (TypeError, ValueError) as e:
             raise UsageError(f"transforms.{i} ({name}): {e}", file=pipeline.source,
                              fix=f"check the arguments of albumentations.{name}") from None
+        for w in caught:  # albumentations only warns about unknown arguments, then ignores them
+            if "not valid for transform" in str(w.message):
+                raise UsageError(f"transforms.{i} ({name}): {w.message}", file=pipeline.source,
+                                 fix=f"check the argument names of albumentations.{name}")
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
     bbox = A.BboxParams(format="pascal_voc", label_fields=["cls"], clip=True, min_visibility=pipeline.min_visibility,
                         min_width=pipeline.min_size, min_height=pipeline.min_size)
     try:

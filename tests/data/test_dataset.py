@@ -1,0 +1,81 @@
+"""Training items: letterbox, mosaic, per-(seed, epoch, index) determinism independent of loader workers."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from dsops.augment import build_compose, load_pipeline
+from dsops.core.manifest import Manifest
+from dsops.data import DetectionDataset, build_loader
+from dsops.data.loader import EpochSampler
+from dsops.data.mosaic import mosaic4
+
+
+@pytest.fixture(scope="module")
+def manifest(synth_dataset, tmp_path_factory):
+    from dsops.ingest import ClassMap, SourceSpec, ingest
+    from dsops.synth import CLASSES
+
+    m, _ = ingest([SourceSpec(path=str(synth_dataset / "annotations"), format="voc", subset="custom",
+                              images=str(synth_dataset / "images"))], name="synth24",
+                  class_map=ClassMap.from_dict({"classes": list(CLASSES)}), progress=False)
+    return m.with_samples([s.replace(split="train") for s in m.samples])
+
+
+def _dataset(m: Manifest, **kw) -> DetectionDataset:
+    return DetectionDataset(m, m.samples, 128, augment=True, pipeline=build_compose(load_pipeline(None)),
+                            seed=7, **kw)
+
+
+def test_letterboxed_item_keeps_boxes_on_the_object(manifest):
+    ds = DetectionDataset(manifest, manifest.samples, 160, augment=False)
+    i = next(k for k, s in enumerate(manifest.samples) if s.boxes)
+    img, t, _ = ds[i]
+    s = manifest.samples[i]
+    r = 160 / max(s.width, s.height)
+    pad_y = (160 - round(s.height * r)) // 2
+    assert img.shape == (3, 160, 160) and img.dtype == torch.uint8
+    assert np.allclose(t[0, 1:].numpy(), np.array(s.boxes[0].xyxy) * r + [0, pad_y, 0, pad_y], atol=1e-3)
+
+
+def test_mosaic_boxes_stay_inside_and_are_clipped():
+    rng = np.random.default_rng(0)
+    imgs = [np.full((64, 48, 3), 10 * k, np.uint8) for k in range(4)]
+    boxes = [np.array([[k, 0, 0, 48, 64]], np.float32) for k in range(4)]  # each box covers its whole image
+    img, xyxy, cls = mosaic4(imgs, boxes, 64, rng)
+    assert img.shape == (64, 64, 3)
+    assert (xyxy >= 0).all() and (xyxy <= 64).all() and len(xyxy) == len(cls) >= 1
+    for (x1, y1, x2, y2), c in zip(xyxy.astype(int), cls):  # each box's pixels come from its own image
+        assert (img[y1:y2, x1:x2] == 10 * c).all()
+
+
+def test_items_depend_only_on_seed_epoch_index(manifest):
+    a, b = _dataset(manifest), _dataset(manifest)
+    for i in (0, 5):
+        xa, ta, _ = a[i]
+        xb, tb, _ = b[i]
+        assert torch.equal(xa, xb) and torch.equal(ta, tb)
+    b.set_epoch(1)
+    assert not torch.equal(a[0][0], b[0][0])  # a new epoch draws new augmentations
+
+
+def test_loader_batches_do_not_depend_on_worker_count(manifest):
+    batches = []
+    for workers in (0, 2):
+        ds = _dataset(manifest)
+        loader = build_loader(ds, batch=4, workers=workers, shuffle=True, seed=3)
+        ds.set_epoch(2)
+        loader.sampler.set_epoch(2)
+        batches.append([b for b in loader][:2])
+    for (xa, ta, ia), (xb, tb, ib) in zip(*batches):
+        assert torch.equal(ia, ib) and torch.equal(xa, xb) and torch.equal(ta, tb)
+
+
+def test_epoch_sampler_shards_a_global_batch_over_ranks():
+    one = list(EpochSampler(10, shuffle=True, seed=1, batch=4))
+    r0 = list(EpochSampler(10, shuffle=True, seed=1, batch=2, rank=0, world=2))
+    r1 = list(EpochSampler(10, shuffle=True, seed=1, batch=2, rank=1, world=2))
+    # global batch k of one process == rank 0's batch k + rank 1's batch k
+    assert one[:4] == r0[:2] + r1[:2] and one[4:8] == r0[2:4] + r1[2:4]
+    assert len(r0) == len(r1) == 6  # 10 padded to 12 so both ranks get full, aligned batches
