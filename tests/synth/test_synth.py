@@ -62,8 +62,9 @@ def test_rendered_extent_matches_box_subpixel():
         x1, y1, x2, y2 = p.box
         assert cols[0] == pytest.approx(x1, abs=1.0) and cols[-1] + 1 == pytest.approx(x2, abs=1.0)
         assert rows[0] == pytest.approx(y1, abs=1.0) and rows[-1] + 1 == pytest.approx(y2, abs=1.0)
-        # total coverage of the edge column equals the area fraction a box edge at x1 implies, within 1/4 px
+        # nothing is painted outside the pixels the box touches
         assert cov[:, : int(np.floor(x1))].max() == 0 and cov[:, int(np.ceil(x2)):].max() == 0
+        assert cov[: int(np.floor(y1))].max() == 0 and cov[int(np.ceil(y2)):].max() == 0
 
 
 def test_render_image_is_deterministic_and_seed_dependent():
