@@ -189,3 +189,18 @@ def test_cli_synth(tmp_path, capsys):
                  "--distance", "drone2=2:3", "--background-fraction", "0", "--preview", "0", "--json"]) == 0
     truth = read_truth(tmp_path / "d")
     assert all(2 <= o["distance_m"] <= 3 for r in truth["images"] for o in r["objects"])
+
+
+def test_subpixel_shift_moves_the_rendered_drone_by_the_same_amount():
+    """Antialiasing keeps sub-pixel truth: shifting the projection by 0.3 px moves the coverage centroid 0.3 px."""
+    p = project(fixed_model("drone1"), Pose(0, 0, 20), CAM, (0.0, 0.0, 25.0))  # ~34 px wide
+    cents = []
+    for du in (0.0, 0.3):
+        q = p.shifted(du, 0.0)
+        white = Projection(q.polygons, tuple((1.0, 1.0, 1.0) for _ in q.colors), tuple(1.0 for _ in q.alphas), q.box)
+        img = np.zeros((CAM.height, CAM.width, 3), np.float32)
+        composite(img, white)
+        cov = img[..., 0]
+        xs = np.arange(CAM.width) + 0.5
+        cents.append(float((cov.sum(0) * xs).sum() / cov.sum()))
+    assert cents[1] - cents[0] == pytest.approx(0.3, abs=0.03)
