@@ -31,6 +31,8 @@ CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-back
                   "--disable-extensions", "--window-size=1280,1200"]
 LOADED_JS = "document.querySelectorAll('[data-cy=looker] canvas[canvas-loaded=true]').length"  # drawn thumbnails
 COUNT_JS = "document.querySelector('[data-cy=entry-counts]')?.textContent"                      # "24 samples"
+APPLY_JS = ("Array.from(document.querySelectorAll('[data-cy=popout] *'))"                         # the tagger's
+            ".find(e => e.children.length === 0 && e.textContent === 'Apply')")                     # Apply button
 
 pytestmark = [
     pytest.mark.slow,
@@ -86,6 +88,21 @@ class Chromium:
         return self.call("Runtime.evaluate", session=True, expression=expression, returnByValue=True)["result"].get(
             "value")
 
+    def wait_for(self, expression: str, expected, timeout: float = 30) -> None:
+        deadline, value = time.monotonic() + timeout, None
+        while time.monotonic() < deadline:
+            value = self.evaluate(expression)
+            if value == expected:
+                return
+            time.sleep(0.25)
+        raise AssertionError(f"{expression} is {value!r}, not {expected!r}, after {timeout} s")
+
+    def press_enter(self) -> None:
+        self.call("Input.dispatchKeyEvent", session=True, type="keyDown", key="Enter", code="Enter",
+                  windowsVirtualKeyCode=13, text="\r")
+        self.call("Input.dispatchKeyEvent", session=True, type="keyUp", key="Enter", code="Enter",
+                  windowsVirtualKeyCode=13)
+
     def requested_urls(self) -> list[str]:
         return [e["params"]["request"]["url"] for e in self.events if e["method"] == "Network.requestWillBeSent"]
 
@@ -103,8 +120,9 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def test_app_shows_every_sample_and_stays_local(tmp_path, synth_dataset):
-    """The user's path: `dsops ingest` the synthetic LabelImg set, `dsops view` it, look at it in a browser."""
+def test_app_shows_every_sample_stays_local_and_its_tags_come_back(tmp_path, synth_dataset):
+    """The user's path: `dsops ingest` the synthetic LabelImg set, `dsops view` it, look at it in a browser, tag a
+    sample `exclude` in the App, `dsops tags pull --drop-excluded`."""
     import fiftyone as fo
 
     from dsops.cli import main
@@ -142,6 +160,29 @@ def test_app_shows_every_sample_and_stays_local(tmp_path, synth_dataset):
         hosts = {urlparse(u).hostname for u in browser.requested_urls() if u.startswith("http")}
         # the App's stylesheet links Google Fonts (a font request, not tracking); nothing else leaves the machine
         assert hosts - {"localhost", "127.0.0.1", "fonts.googleapis.com", "fonts.gstatic.com"} == set()
+
+        # Tag one sample `exclude` the way a user does: tick its checkbox, open the tagger, type, Enter, Apply.
+        browser.evaluate("document.querySelector('[data-cy=looker-checkbox-input-]').click()")
+        browser.wait_for("document.querySelector('[data-cy=selection-count-container]')?.textContent", "1")
+        browser.evaluate("document.querySelector('[data-cy=action-tag-sample-labels]').click()")
+        # the tagger must know about the selection before typing, or the tag goes to every sample in the view
+        browser.wait_for("document.querySelector('[data-cy=sample-tag-input]')?.placeholder", "+ tag selected sample")
+        browser.evaluate("document.querySelector('[data-cy=sample-tag-input]').focus()")
+        browser.call("Input.insertText", session=True, text="exclude")
+        browser.press_enter()
+        browser.wait_for("document.querySelector('[data-cy=popout]')?.innerText.includes('exclude\\n1')", True)
+        browser.evaluate(APPLY_JS + ".click()")
+        ds = fo.load_dataset(name)
+        deadline = time.monotonic() + 30
+        while ds.count_sample_tags().get("exclude") != 1 and time.monotonic() < deadline:
+            time.sleep(0.5)
+            ds.reload()
+        assert ds.count_sample_tags().get("exclude") == 1, "the App's tag did not reach the database"
+        excluded = ds.match_tags("exclude").values("key")
+        curated = tmp_path / "curated.jsonl"
+        assert main(["tags", "pull", str(manifest), "--dataset", name, "-o", str(curated), "--drop-excluded"]) == 0
+        kept = [s.key for s in Manifest.read(curated).samples]
+        assert len(kept) == n - 1 and excluded[0] not in kept
     finally:
         if browser is not None:
             browser.close()
