@@ -37,6 +37,6 @@ def run(args) -> int:
 
     r = evaluate_weights(args.target, manifest=args.manifest, split=args.split, subset=args.subset,
                          imgsz=args.imgsz, conf=args.conf, iou=args.iou, batch=args.batch, device=args.device,
-                         precision=args.precision, out_dir=args.out, progress=not args.json)
+                         precision=args.precision, out_dir=args.out or "run", progress=not args.json)
     emit(args, r, markdown(r))
     return 0

@@ -10,6 +10,8 @@ from pathlib import Path
 import pytest
 import torch
 
+from dsops.cli import main
+from dsops.core.schema import validate
 from dsops.train.checkpoint import load_model, read_checkpoint
 from dsops.train.config import TrainConfig
 from dsops.train.trainer import Trainer, train
@@ -43,6 +45,22 @@ def test_two_epoch_run_writes_every_artefact(synth_manifest, tmp_path):
     assert not model.training and meta["names"] == json.loads((run / "run.json").read_text())["classes"]
     assert model(torch.zeros(1, 3, 64, 64)).shape[1] == 4 + len(meta["names"])
     assert summary["final"]["mAP50"] is not None
+    validate(record, "train-run")
+    for r in rows:
+        validate({k: None if v == "" else (int(v) if k == "epoch" else float(v)) for k, v in r.items()},
+                 "train-results")
+
+    # `dsops eval RUN`: report JSON + Markdown + predictions.jsonl in the run folder, all schema-valid
+    assert main(["eval", str(run), "--split", "test", "--json"]) == 0
+    report = json.loads((run / "eval-test.json").read_text())
+    validate(report, "eval-report")
+    assert report["images"] == 4 and report["split"] == "test" and report["params"] > 0
+    assert set(report["per_subset"]) == {"custom"} and "| all |" in (run / "eval-test.md").read_text()
+    lines = (run / "predictions.jsonl").read_text().splitlines()
+    validate(json.loads(lines[0]), "predictions")
+    for line in lines[1:]:
+        validate(json.loads(line), "predictions")
+    assert len(lines) == 1 + 4
 
 
 class Interrupt(Exception):
