@@ -99,12 +99,13 @@ def mongod_version(mongod: Path) -> str:
 def running_db_services() -> list[tuple[int, str | None]]:
     """(pid, --dbpath) of every FiftyOne database service of this user, as FiftyOne itself finds them."""
     import fiftyone.service.util as fosu
+    import psutil
 
     found = []
     for p in fosu.find_processes_by_args(["--51-service", "db", "--multi"]):
         try:
             cmd = p.cmdline()
-        except Exception:  # the process exited between listing and reading: it is not running
+        except psutil.NoSuchProcess:  # it exited between listing and reading: it is not running
             continue
         path = cmd[cmd.index("--dbpath") + 1] if "--dbpath" in cmd[:-1] else None
         found.append((p.pid, path))
