@@ -10,7 +10,10 @@ ROOT = Path(__file__).resolve().parents[1]
 DRONENET = Path(os.environ.get("DSOPS_DRONENET", ROOT.parent / "shared" / "datasets" / "drone-net"))
 
 # Keep FiftyOne's database and config inside the project and off the network, before anything imports it.
-os.environ.setdefault("FIFTYONE_DATABASE_DIR", str(ROOT / ".dsops" / "test-fiftyone-db"))
+# Forced, not defaulted: a developer's own setting must never point the tests at their real database.
+_TEST_DB = str(ROOT / ".dsops" / "test-fiftyone-db")
+os.environ["FIFTYONE_DATABASE_DIR"] = _TEST_DB
+os.environ["DSOPS_FIFTYONE_DB_DIR"] = _TEST_DB
 os.environ.setdefault("FIFTYONE_DO_NOT_TRACK", "true")
 os.environ.setdefault("NO_ALBUMENTATIONS_UPDATE", "1")
 
