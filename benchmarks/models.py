@@ -6,8 +6,8 @@ with channels_last (this CPU has AMX, which only the bf16 path uses).
 
 Prints, per model: params, GFLOPs (reference counting rule, fused model, 640), the GFLOPs ratio to yolo11n, and the
 median latency in ms over --runs timed forwards after --warmup untimed ones, with its ratio to yolo11n in the same
-setting. bf16's largest score difference to fp32 on the same random image is printed too. The load average is
-printed with the numbers: on a shared 2-core machine the figures move with whatever else runs.
+setting. Models take turns forward by forward (interleaved), so the ratios hold under load; the load average is
+printed with the numbers, since on a shared 2-core machine the absolute figures move with whatever else runs.
 """
 from __future__ import annotations
 
@@ -25,18 +25,21 @@ sys.path.insert(0, str(ROOT))
 MODELS = ("yolo11n", "adg-yolo", "adg-yolo-c3ghost", "adg-yolo-adown", "yolov8n")
 
 
-def latency_ms(model, x, runs: int, warmup: int, bf16: bool) -> float:
+def interleaved_ms(models: dict, x, runs: int, warmup: int, bf16: bool) -> dict[str, float]:
+    """Median ms per model. Models take turns forward by forward, so on a shared machine every model sees the
+    same load swings and the ratios stay meaningful even when the absolute figures move."""
     import torch
 
     ctx = torch.autocast("cpu", dtype=torch.bfloat16) if bf16 else torch.autocast("cpu", enabled=False)
-    times = []
+    times: dict[str, list[float]] = {name: [] for name in models}
     with torch.inference_mode(), ctx:
         for i in range(warmup + runs):
-            t = time.perf_counter()
-            model(x)
-            if i >= warmup:
-                times.append(time.perf_counter() - t)
-    return 1e3 * statistics.median(times)
+            for name, model in models.items():
+                t = time.perf_counter()
+                model(x)
+                if i >= warmup:
+                    times[name].append(time.perf_counter() - t)
+    return {name: 1e3 * statistics.median(t) for name, t in times.items()}
 
 
 def main(argv=None) -> int:
@@ -57,48 +60,45 @@ def main(argv=None) -> int:
     from dsops.models import build_model
     from dsops.models.flops import gflops, n_params
 
-    print(f"torch {torch.__version__}, {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f} at start, "
-          f"AMX: {'amx' in open('/proc/cpuinfo').read() if Path('/proc/cpuinfo').exists() else 'unknown'}")
-    rows = []
+    amx = "amx_tile" in Path("/proc/cpuinfo").read_text() if Path("/proc/cpuinfo").exists() else "unknown"
+    print(f"torch {torch.__version__}, {os.cpu_count()} CPUs, AMX {amx}, load average {os.getloadavg()[0]:.1f} at start")
     torch.manual_seed(0)
+    fp32, bf16, info = {}, {}, {}
     for name in args.models:
-        model = build_model(name, nc=args.nc).eval().fuse()
-        cl = build_model(name, nc=args.nc).eval().fuse().to(memory_format=torch.channels_last)
-        cl.load_state_dict(model.state_dict())
-        info = {"model": name, "params": n_params(build_model(name, nc=args.nc)), "gflops": gflops(model, 640)}
-        for size in args.sizes:
-            x = torch.rand(1, 3, size, size)
-            with torch.inference_mode():
-                ref = model(x)
-                with torch.autocast("cpu", dtype=torch.bfloat16):
-                    low = cl(x.contiguous(memory_format=torch.channels_last)).float()
-            info[f"bf16_score_diff_{size}"] = float((ref[:, 4:] - low[:, 4:]).abs().max())
-            for threads in args.threads:
-                torch.set_num_threads(threads)
-                fp32 = latency_ms(model, x, args.runs, args.warmup, bf16=False)
-                bf16 = latency_ms(cl, x.contiguous(memory_format=torch.channels_last), args.runs, args.warmup,
-                                  bf16=True)
-                rows.append({**info, "imgsz": size, "threads": threads, "fp32_ms": fp32, "bf16_cl_ms": bf16})
-                print(f"  {name:<17} {size:>4}px {threads}T  fp32 {fp32:7.1f} ms  bf16+CL {bf16:7.1f} ms", flush=True)
+        model = build_model(name, nc=args.nc)
+        info[name] = {"params": n_params(model), "gflops": gflops(model, 640)}
+        fp32[name] = model.eval().fuse()
+        bf16[name] = build_model(name, nc=args.nc).eval().fuse().to(memory_format=torch.channels_last)
+        bf16[name].load_state_dict(fp32[name].state_dict())
+    rows = []
+    for size in args.sizes:
+        x = torch.rand(1, 3, size, size)
+        xcl = x.contiguous(memory_format=torch.channels_last)
+        for threads in args.threads:
+            torch.set_num_threads(threads)
+            a = interleaved_ms(fp32, x, args.runs, args.warmup, bf16=False)
+            b = interleaved_ms(bf16, xcl, args.runs, args.warmup, bf16=True)
+            for name in args.models:
+                rows.append({"model": name, **info[name], "imgsz": size, "threads": threads,
+                             "fp32_ms": a[name], "bf16_cl_ms": b[name]})
+            print(f"  {size}px {threads} thread(s) done, load average {os.getloadavg()[0]:.1f}", flush=True)
 
     base = {(r["imgsz"], r["threads"]): r for r in rows if r["model"] == "yolo11n"}
     print(f"\nload average {os.getloadavg()[0]:.1f} at end; median of {args.runs} after {args.warmup} warm-up, "
-          f"batch 1, fused, nc={args.nc}")
+          f"batch 1, BN fused, random weights, nc={args.nc}; x = ratio to yolo11n in the same setting")
     head = (f"{'model':<17} {'params':>10} {'GFLOPs':>6} {'xGF':>5} {'size':>4} {'thr':>3} {'fp32 ms':>8} "
             f"{'x':>5} {'bf16+CL ms':>10} {'x':>5} {'fp32/bf16':>9}")
     print(head)
     print("-" * len(head))
+    nan = float("nan")
     for r in rows:
         b = base.get((r["imgsz"], r["threads"]))
-        rf = r["fp32_ms"] / b["fp32_ms"] if b else float("nan")
-        rb = r["bf16_cl_ms"] / b["bf16_cl_ms"] if b else float("nan")
-        gf = r["gflops"] / b["gflops"] if b else float("nan")
+        rf = r["fp32_ms"] / b["fp32_ms"] if b else nan
+        rb = r["bf16_cl_ms"] / b["bf16_cl_ms"] if b else nan
+        gf = r["gflops"] / b["gflops"] if b else nan
         print(f"{r['model']:<17} {r['params']:>10,} {r['gflops']:>6.2f} {gf:>5.2f} {r['imgsz']:>4} {r['threads']:>3} "
               f"{r['fp32_ms']:>8.1f} {rf:>5.2f} {r['bf16_cl_ms']:>10.1f} {rb:>5.2f} "
               f"{r['fp32_ms'] / r['bf16_cl_ms']:>8.1f}x")
-    diffs = {r["model"]: max(v for k, v in r.items() if k.startswith("bf16_score_diff")) for r in rows}
-    print("bf16 vs fp32, largest score difference (random weights, random image): "
-          + ", ".join(f"{k} {v:.1e}" for k, v in diffs.items()))
     if args.json:
         args.json.write_text(json.dumps(rows, indent=2) + "\n")
     return 0

@@ -60,7 +60,7 @@ def test_ort_equals_pytorch_both_heads(name, realistic_model, tmp_path):
         np.testing.assert_allclose(out[i + 2], np.clip(out[i + 1].sum(1, keepdims=True), 0, 1), atol=1e-6)
 
     (dec,) = _run(export_onnx(model, tmp_path / "d.onnx", IMGSZ, head="decoded"), x)
-    assert dec.shape == (1, 4 + model.nc, 3 * (IMGSZ // 32) ** 2 * 21 // 3)
+    assert dec.shape == (1, 4 + model.nc, sum((IMGSZ // s) ** 2 for s in (8, 16, 32)))
     assert np.abs(dec[:, 4:] - ref_dec[:, 4:]).max() < 1e-4
     assert np.abs(dec[:, :4] - ref_dec[:, :4]).max() / IMGSZ < 1e-4  # boxes as fractions of the input size
 
