@@ -145,11 +145,11 @@ def _one_and_two(cfg: dict, manifest, root: Path, freeze_bn: bool, monkeypatch):
 
 # Same global batch: 2 ranks see exactly the images and augmentations 1 process sees (EpochSampler, per-item
 # seeds), every rank normalises the loss by the global target sum, DDP averages gradients. So with BatchNorm
-# statistics taken out of the picture the per-epoch losses agree to float summation order (measured < 1e-5
-# relative); with real train-mode BatchNorm (SyncBatchNorm is CUDA-only) each rank normalises over 4 images
-# instead of 8, measured 2 % on the class loss and up to 30 % on the few-positive box / DFL terms of this
+# statistics taken out of the picture the per-epoch losses agree to all 6 digits results.csv keeps (measured:
+# identical). With real train-mode BatchNorm (SyncBatchNorm is CUDA-only) each rank normalises over 4 images
+# instead of 8: measured 2-5 % on the class loss and 4-26 % on the few-positive box / DFL terms of this
 # 64-pixel toy run.
-EXACT_RTOL = 1e-3
+EXACT_RTOL = 1e-5
 BN_RTOL = {"box": 0.5, "cls": 0.1, "dfl": 0.5}
 
 
