@@ -113,8 +113,8 @@ def run(args) -> int:
             with_dist += sum(o.distance_m is not None for o in rec.objects)
             lat.append(rec.latency_ms)
             fps = n_frames / max(time.perf_counter() - t_start, 1e-9)
+            bar.set_postfix(fps=f"{fps:.1f}", objects=len(rec.objects), refresh=False)
             bar.update()
-            bar.set_postfix(fps=f"{fps:.1f}", objects=len(rec.objects))
             if writer:
                 writer.write(rec)
             if args.save_video or img_dir:

@@ -5,6 +5,7 @@ Layout written under ``out_dir``:
     annotations/<name>.xml     LabelImg Pascal VOC (if "voc" in formats; background images get an object-less file)
     labels/<name>.txt          LabelImg YOLO, plus labels/classes.txt (if "yolo" in formats)
     truth.json                 config, camera, class widths and per-object truth (schemas/synth-truth.schema.json)
+    camera.yaml                the camera profile of the frames (schemas/camera.schema.json), for detect/ranging
 
 Every image is a pure function of (config, index): its random generator is seeded with (seed, stream, index), so
 datasets are reproducible, and rendering can be split across worker processes without changing a byte.
@@ -22,7 +23,7 @@ from dsops import __version__
 from dsops.core.errors import UsageError
 from dsops.core.io import atomic_write_json
 from dsops.core.types import Box
-from dsops.deploy.camera import PROFILES, Camera, get_camera
+from dsops.deploy.camera import PROFILES, Camera, get_camera, save_camera
 from dsops.deploy.classes import CLASSES, GENERIC_WIDTH_RANGE, CLASS_WIDTHS
 from dsops.synth import background as bgmod
 from dsops.synth.drones import model_for
@@ -399,6 +400,8 @@ def render_dataset(out_dir: str | os.PathLike, config: SynthConfig, *, workers: 
         "class_widths": {c: CLASS_WIDTHS[c] for c in config.classes},
         "generic_width_range_m": list(GENERIC_WIDTH_RANGE), "images": records,
     }
+    # the exact camera of these frames, ready for `dsops detect --camera OUT/camera.yaml` and ranging
+    save_camera(config.camera, out / "camera.yaml")
     path = out / "truth.json"
     atomic_write_json(path, truth, indent=None)
     return path
