@@ -358,7 +358,7 @@ def _clip_task(args) -> list[dict]:
 def _worker_init() -> None:
     import cv2
 
-    cv2.setNumThreads(1)  # one process per core already; OpenCV's own pool would oversubscribe (and fork badly)
+    cv2.setNumThreads(1)  # one process per core already; OpenCV's own pool would oversubscribe
 
 
 def render_dataset(out_dir: str | os.PathLike, config: SynthConfig, *, workers: int = 1,
@@ -380,7 +380,8 @@ def render_dataset(out_dir: str | os.PathLike, config: SynthConfig, *, workers: 
     if workers > 1:
         import multiprocessing as mp
 
-        with mp.get_context("fork").Pool(workers, initializer=_worker_init) as pool:
+        # spawn, not fork: a forked child inherits OpenCV's and OpenMP's thread pools mid-state and can hang
+        with mp.get_context("spawn").Pool(workers, initializer=_worker_init) as pool:
             for r in pool.imap(fn, tasks, chunksize=max(1, len(tasks) // (workers * 8))):
                 records.extend(r if isinstance(r, list) else [r])
                 bar.update()
