@@ -111,6 +111,10 @@ def run(args) -> int:
     for sub, splits in doc["targets"].items():
         got = ", ".join(f"{k} {report.counts(sub, k)}" for k, v in splits.items() if v or report.counts(sub, k))
         lines.append(f"  {sub}: {got}  (target {', '.join(f'{k} {v}' for k, v in splits.items() if v)})")
+    off = {f"{sub}/{k}": d for sub, v in doc["deviation"].items() for k, d in v.items() if abs(d) > 1}
+    if off:
+        lines.append(f"  warning: targets missed by whole groups: {off} (see the report's groups; a smaller "
+                     "threshold or a --config with counts that fit the clips)")
     g = doc["groups"]
     lines.append(f"  {g['multi_image_groups']} groups of 2+ images ({g['images_in_multi_image_groups']} images, "
                  f"largest {g['largest']}); links {g['links']}; cross-split pairs: {doc['leakage']['cross_split_pairs']}")

@@ -151,15 +151,20 @@ def split_manifest(manifest: Manifest, config: SplitConfig | None = None, *, has
     if not leakage["clean"]:  # assignment is per component, so this is a bug, never a data problem
         raise AssertionError(f"split separated linked images: {leakage['by_reason']}")
 
+    stats = split_statistics(out_samples, manifest.classes)
+    # Whole groups can make a target unreachable (e.g. one clip bigger than the test share): say by how much.
+    deviation = {sub: {k: stats["counts"].get(sub, {}).get(k, {}).get("images", 0) - n for k, n in t.items()}
+                 for sub, t in targets_doc.items()}
     doc = {
         "kind": REPORT_KIND, "schema_version": SCHEMA_VERSION,
         "manifest": manifest.name, "input_version": manifest.content_hash(),
         "config": config.to_dict(),
         "subsets_from": dict(sorted(subset_how.items())),
         "targets": targets_doc,
+        "deviation": deviation,
         "extra_test": extra_doc,
         "groups": _groups_summary(components, links),
-        **split_statistics(out_samples, manifest.classes),
+        **stats,
         "leakage": leakage,
         "source_split_audit": source_audit,
     }

@@ -1,4 +1,7 @@
-"""The split and curate stages in a real pipeline: synth -> ingest -> split -> curate, then a rerun skips them."""
+"""The split and curate stages in a real pipeline: ingest -> split -> curate, then a rerun skips them.
+
+The images are rendered beforehand in this process (workers=1): the synth stage forks a pool, and a fork after
+OpenCV has started its threads (earlier tests in the same process) can hang the children."""
 import json
 
 import yaml
@@ -10,11 +13,7 @@ from dsops.core.schema import validate
 PIPELINE = {
     "name": "curate-split",
     "stages": {
-        "synth": {"kind": "synth", "params": {"num_images": 16, "image_size": [160, 120],
-                                              "classes": ["drone1", "drone2", "drone3"], "width_px": [8, 40],
-                                              "seed": 1},
-                  "outputs": {"dataset": "synth/dataset"}},
-        "ingest": {"kind": "ingest", "inputs": {"synth": "synth.dataset"},
+        "ingest": {"kind": "ingest", "inputs": {"synth": "dataset"},
                    "params": {"name": "tiny", "sources": {"synth": {"format": "voc", "subset": "custom",
                                                                     "annotations": "annotations",
                                                                     "images": "images"}},
@@ -34,6 +33,11 @@ def _run(path, capsys, *extra):
 
 
 def test_split_and_curate_stages_run_then_skip(tmp_path, capsys):
+    from dsops.synth import SynthConfig, render_dataset
+
+    render_dataset(tmp_path / "dataset", SynthConfig(num_images=16, camera=SynthConfig().camera.with_size(160, 120),
+                                                     classes=("drone1", "drone2", "drone3"), width_px=(8, 40),
+                                                     seed=1), progress=False)
     path = tmp_path / "pipeline.yaml"
     path.write_text(yaml.safe_dump(PIPELINE, sort_keys=False))
     code, doc = _run(path, capsys)
