@@ -12,7 +12,6 @@ from __future__ import annotations
 import os
 from collections import Counter
 from dataclasses import asdict, dataclass, replace
-from pathlib import Path
 from typing import Callable, Iterable
 
 import numpy as np

@@ -47,7 +47,8 @@ class Group:
         return len(self.members)
 
 
-def _tiebreak(seed: int, *parts) -> str:
+def tiebreak(seed: int, *parts) -> str:
+    """A seeded, platform-independent sort key (no Python hash randomisation)."""
     return hashlib.sha256(("|".join(map(str, (seed, *parts)))).encode()).hexdigest()
 
 
@@ -61,7 +62,7 @@ def assign(groups: list[Group], targets: dict[str, int], seed: int) -> dict[int,
     desired = {k: {s: n * targets[k] / total for s, n in strata_total.items()} for k in splits} if total else {}
     have = {k: Counter() for k in splits}
     filled = dict.fromkeys(splits, 0)
-    order = sorted(groups, key=lambda g: (-g.size, _tiebreak(seed, g.id)))
+    order = sorted(groups, key=lambda g: (-g.size, tiebreak(seed, g.id)))
     result: dict[int, str] = {}
     for g in order:
         room = [k for k in splits if filled[k] + g.size <= targets[k]]
@@ -74,7 +75,7 @@ def assign(groups: list[Group], targets: dict[str, int], seed: int) -> dict[int,
             rel = sum(n * (desired[k][s] - have[k][s]) / desired[k][s] for s, n in g.strata.items()
                       if desired[k][s] > 0) / weight
             overall = (targets[k] - filled[k]) / targets[k] if targets[k] else 0.0
-            return (round(rel, 12), round(overall, 12), _tiebreak(seed, g.id, k))
+            return (round(rel, 12), round(overall, 12), tiebreak(seed, g.id, k))
 
         k = max(room, key=need)
         result[g.id] = k

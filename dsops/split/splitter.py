@@ -188,7 +188,7 @@ def _extra_test(groups, chosen, target, manifest, samples, seed) -> int:
                         fix=f"use one of: {', '.join(manifest.classes)}")
     candidates = [g for g in groups if chosen[g.id] == "train"
                   and any(b.cls in wanted for i in g.members for b in samples[i].boxes)]
-    candidates.sort(key=lambda g: assign_mod._tiebreak(seed, "extra", g.id))
+    candidates.sort(key=lambda g: assign_mod.tiebreak(seed, "extra", g.id))
     moved = 0
     for g in candidates:
         if moved + g.size <= target.extra_test:
