@@ -45,13 +45,14 @@ def transition(dt: float, size_velocity: bool = False) -> np.ndarray:
 
 @dataclass(frozen=True)
 class EKFConfig:
-    # Defaults tuned by grid search (q_acc 0.5-8, r 0.04-0.06) on simulated 30 fps flights with 5 % box noise
+    # Defaults tuned by grid search (q_acc 0.5-8, r 0.04-0.08, q_size 0.15-1) on simulated 30 fps flights with
+    # 3-5 % box noise
     # and 15 % missed frames (dsops.deploy.simulate; benchmarks/tracking.py re-measures them on renders).
     r_pos: float = 0.06      # measurement std of cx, cy as a fraction of the box width
     r_size: float = 0.06     # measurement std of w, h as a fraction of the box width
     r_min_px: float = 0.5    # floor of every measurement std, px
     q_acc: float = 4.0       # acceleration std, box widths / s^2
-    q_size: float = 0.15     # size random-walk std, box widths / s^(1/2)
+    q_size: float = 0.3      # size random-walk std, box widths / s^(1/2) (0.15-1.0 on benchmarks/ranging.py)
     q_min_px: float = 1.0    # floor of the scale used for Q, px
     init_vel_std: float = 3.0  # initial velocity std, box widths / s
     size_velocity: bool = False  # extension: constant-velocity w, h (state [cx, cy, vx, vy, w, h, vw, vh])
