@@ -45,9 +45,8 @@ def transition(dt: float, size_velocity: bool = False) -> np.ndarray:
 
 @dataclass(frozen=True)
 class EKFConfig:
-    # Defaults tuned by grid search (q_acc 0.5-8, r 0.04-0.08, q_size 0.15-1) on simulated 30 fps flights with
-    # 3-5 % box noise
-    # and 15 % missed frames (dsops.deploy.simulate; benchmarks/tracking.py re-measures them on renders).
+    # Defaults tuned by grid search (q_acc 0.5-8, r 0.04-0.08: benchmarks/tracking.py --tune; q_size 0.15-1:
+    # benchmarks/ranging.py) on simulated 30 fps flights with 3-5 % box noise and 10-15 % missed frames.
     r_pos: float = 0.06      # measurement std of cx, cy as a fraction of the box width
     r_size: float = 0.06     # measurement std of w, h as a fraction of the box width
     r_min_px: float = 0.5    # floor of every measurement std, px
