@@ -6,6 +6,12 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 
+# An output whose FP32 values all stay below one uint8 step of a [0, 1] score map is "silent": INT8 rounds it to
+# zero, which is right, but its cosine is then 0/0-like noise (e.g. a stride-32 score map on images without large
+# objects). Such outputs are reported as silent and left out of the cosine check instead of failing it.
+SILENT_BELOW = 1.0 / 255
+
+
 class CosineAccumulator:
     """Cosine similarity of each output against the FP32 reference, over all images seen (one vector per output,
     concatenated across images) plus the worst single image."""
@@ -16,6 +22,7 @@ class CosineAccumulator:
         self.n_ref = np.zeros(len(names))
         self.n_out = np.zeros(len(names))
         self.worst = np.ones(len(names))
+        self.ref_max = np.zeros(len(names))
         self.images = 0
 
     def add(self, ref: list[np.ndarray], out: list[np.ndarray]) -> None:
@@ -30,12 +37,22 @@ class CosineAccumulator:
             self.dot[k] += d
             self.n_ref[k] += na
             self.n_out[k] += nb
-            self.worst[k] = min(self.worst[k], _cos(d, na, nb))
+            self.ref_max[k] = max(self.ref_max[k], float(np.abs(a).max(initial=0.0)))
+            if float(np.abs(a).max(initial=0.0)) >= SILENT_BELOW:  # a silent image says nothing about agreement
+                self.worst[k] = min(self.worst[k], _cos(d, na, nb))
         self.images += 1
 
     def result(self) -> dict[str, dict]:
         return {name: {"cosine": round(_cos(self.dot[k], self.n_ref[k], self.n_out[k]), 6),
-                       "worst_image": round(float(self.worst[k]), 6)} for k, name in enumerate(self.names)}
+                       "worst_image": round(float(self.worst[k]), 6),
+                       "fp32_max_abs": round(float(self.ref_max[k]), 6),
+                       "silent": bool(self.ref_max[k] < SILENT_BELOW)} for k, name in enumerate(self.names)}
+
+
+def min_cosine(per_output: dict[str, dict]) -> float | None:
+    """The worst cosine among outputs that carry signal (None if every output is silent)."""
+    live = [v["cosine"] for v in per_output.values() if not v["silent"]]
+    return min(live) if live else None
 
 
 def _cos(d: float, na: float, nb: float) -> float:

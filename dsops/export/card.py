@@ -39,7 +39,9 @@ def model_card(doc: dict) -> str:
         + ("**passed**." if gate["passed"] else "**FAILED** — " + "; ".join(gate["failures"])),
         "",
         "Per-output cosine similarity against ONNX Runtime FP32 on held-out (non-calibration) images "
-        f"({len(ev['cosine_images'])}):",
+        f"({len(ev['cosine_images'])}). A *silent* output stayed below 1/255 in FP32 on every one of them (e.g. a "
+        "coarse-stride score map on images without large objects): INT8 rounds it to zero, as it should, and its "
+        "cosine says nothing, so it is left out of the check.",
         "",
         "| output | " + " | ".join(doc["cosine"]) + " |",
         "|---|" + "---:|" * len(doc["cosine"]),
@@ -47,8 +49,10 @@ def model_card(doc: dict) -> str:
     if doc["cosine"]:
         names = list(next(iter(doc["cosine"].values())))
         for n in names:
-            lines.append(f"| {n} | " + " | ".join(f"{per[n]['cosine']:.4f} (worst {per[n]['worst_image']:.4f})"
-                                                  for per in doc["cosine"].values()) + " |")
+            lines.append(f"| {n} | " + " | ".join(
+                f"silent (FP32 max {per[n]['fp32_max_abs']:.1e})" if per[n]["silent"]
+                else f"{per[n]['cosine']:.4f} (worst {per[n]['worst_image']:.4f})" for per in doc["cosine"].values())
+                + " |")
     q = doc["quantization"]
     lines += ["", "## Quantization", ""]
     if "onnxruntime" in q:

@@ -21,7 +21,7 @@ from dsops.core.io import atomic_write_json, atomic_write_text, sha256_file, sha
 from dsops.core.manifest import Manifest
 from dsops.core.schema import validate
 from dsops.export import calibration, ort_int8
-from dsops.export.accuracy import CosineAccumulator, Row, format_table, gate, rows_with_deltas
+from dsops.export.accuracy import CosineAccumulator, Row, format_table, gate, min_cosine, rows_with_deltas
 from dsops.export.config import ExportConfig
 from dsops.export.inputs import PreparedImage, prepare
 
@@ -135,7 +135,7 @@ def export_int8(run_or_weights: Path, manifest_path: Path, out: Path, cfg: Expor
                               size_mb=_mb(int8),
                               latency_ms=ort_int8.latency_ms(int8, evalp[held[0]], cfg.ort.latency_runs),
                               latency_note="(host CPU, 1 thread)",
-                              min_cosine=min(v["cosine"] for v in cosine["onnxruntime"].values())))
+                              min_cosine=min_cosine(cosine["onnxruntime"])))
             artefacts["ort_int8"] = _artefact(int8, out)
 
         toolkit = {}
@@ -162,7 +162,7 @@ def export_int8(run_or_weights: Path, manifest_path: Path, out: Path, cfg: Expor
             others.append(Row(f"RKNN INT8 {cfg.rknn.target_platform} (simulator)", RKNN_NAME, 100 * m["mAP50"],
                               100 * m["mAP50_95"], size_mb=_mb(rk), latency_ms=None,
                               latency_note="(simulator; time on the board)",
-                              min_cosine=min(v["cosine"] for v in cosine["rknn"].values()),
+                              min_cosine=min_cosine(cosine["rknn"]),
                               extra={"simulator_s": res.timings_s.get("inference")}))
             artefacts["rknn"] = _artefact(rk, out)
     finally:
@@ -172,7 +172,8 @@ def export_int8(run_or_weights: Path, manifest_path: Path, out: Path, cfg: Expor
     rows = rows_with_deltas(rows_fp32, others)
     failures = gate(rows, cfg.max_map50_drop)
     low_cos = [f"{backend}: {name} cosine {v['cosine']:.4f} < {cfg.min_cosine}"
-               for backend, per in cosine.items() for name, v in per.items() if v["cosine"] < cfg.min_cosine]
+               for backend, per in cosine.items() for name, v in per.items()
+               if not v["silent"] and v["cosine"] < cfg.min_cosine]
     table = format_table(rows, len(evals), cfg.eval_split)
     doc = _manifest(cfg, weights, run_dir, meta, manifest_path, manifest, calib, evals, held, evalp, rows, cosine,
                     quantization, artefacts, toolkit, failures, low_cos, time.monotonic() - t_start)

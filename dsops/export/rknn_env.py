@@ -22,6 +22,9 @@ from dsops.core.io import atomic_write_json
 ENV_VAR = "DSOPS_RKNN_ENV"
 DEFAULT_ENV = Path(".dsops") / "rknn-env"
 MARKER = "dsops-rknn-env.json"
+# 2.5.0 and 2.3.2 both build the rknn-head ADG-YOLO and YOLO11n graphs here and give the same simulator outputs
+# (cosine, mAP) on a trained model; Ultralytics pins < 2.5 for its decoded-head YOLO11 graph (rknn-toolkit2 issue
+# 581), which dsops does not convert. So the newer one is the default; --version 2.3.2 stays a one-flag fallback.
 DEFAULT_VERSION = "2.5.0"
 SUPPORTED_PYTHON = ((3, 8), (3, 12))  # the toolkit's cp38 ... cp312 x86_64 wheels
 

@@ -22,6 +22,19 @@ def test_cosine_is_per_output_over_all_images_and_keeps_the_worst_image():
         acc.add(ref1, [ref1[0][:, :2], ref1[1]])
 
 
+def test_an_output_below_one_uint8_step_is_silent_not_a_failure():
+    acc = CosineAccumulator(["live", "quiet"])
+    live = np.linspace(0, 0.9, 50).reshape(1, 1, 5, 10)
+    quiet = np.full((1, 1, 5, 10), 1e-4)
+    acc.add([live, quiet], [live.round(2), np.zeros_like(quiet)])
+    res = acc.result()
+    assert not res["live"]["silent"] and res["live"]["cosine"] > 0.999
+    assert res["quiet"]["silent"] and res["quiet"]["cosine"] == 0.0
+    from dsops.export.accuracy import min_cosine
+
+    assert min_cosine(res) == res["live"]["cosine"]
+
+
 def test_gate_fails_only_beyond_the_threshold():
     fp32 = Row("fp32", None, 80.0, 50.0)
     rows = rows_with_deltas(fp32, [Row("ort", None, 79.2, 49.0), Row("rknn", None, 78.5, 48.0)])

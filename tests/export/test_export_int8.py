@@ -1,0 +1,67 @@
+"""End to end on a trained tiny model: `dsops export int8` writes FP32 ONNX, ORT INT8 and RKNN INT8, the RKNN
+simulator agrees with FP32 per output, and the calibration list is 20 validation images reproducible from the seed."""
+import json
+
+import pytest
+
+from dsops.cli import main
+from dsops.core.manifest import Manifest
+from dsops.core.schema import validate
+from dsops.export import calibration
+from dsops.export.config import CalibConfig
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def exported(trained_run, rknn_py, tmp_path_factory):
+    run, manifest, imgsz = trained_run
+    out = tmp_path_factory.mktemp("export") / "exp"
+    rc = main(["export", "int8", str(run), "--manifest", str(manifest), "-o", str(out), "--imgsz", str(imgsz),
+               "--rknn-python", str(rknn_py), "--calib-seed", "7", "--max-map50-drop", "100"])
+    return rc, out, manifest, imgsz
+
+
+def test_all_three_models_are_written_and_described(exported):
+    rc, out, _, _ = exported
+    assert rc == 0
+    doc = json.loads((out / "export.json").read_text())
+    validate(doc, "export-manifest")
+    for key, name in (("fp32_onnx", "model-fp32.onnx"), ("ort_int8", "model-int8.onnx"),
+                      ("rknn", "model-rk3588-int8.rknn")):
+        assert doc["artefacts"][key]["path"] == name and (out / name).stat().st_size == doc["artefacts"][key]["bytes"]
+    assert [r["backend"].split()[0:2] for r in doc["results"]] == [["ONNX", "FP32"], ["ONNX", "INT8"],
+                                                                    ["RKNN", "INT8"]]
+    assert doc["quantization"]["rknn"]["target_platform"] == "rk3588"
+    assert doc["quantization"]["rknn"]["mean_values"] == [[0, 0, 0]]
+    assert doc["quantization"]["rknn"]["std_values"] == [[255, 255, 255]]
+    assert doc["toolkits"]["rknn_env"]["numpy"].startswith("1.26")
+    card = (out / "MODEL_CARD.md").read_text()
+    assert doc["artefacts"]["rknn"]["sha256"] in card and doc["calibration"]["images"][0]["sha256"] in card
+
+
+def test_simulator_cosine_per_output_is_at_least_099(exported):
+    _, out, _, _ = exported
+    doc = json.loads((out / "export.json").read_text())
+    cos = doc["cosine"]["rknn"]
+    assert len(cos) == 9
+    # the check is not vacuous: every box output and the stride-8 score maps carry signal on these images (this
+    # briefly trained model puts every detection on stride 8; its coarser score maps stay below 1/255: silent)
+    live = {k for k, v in cos.items() if not v["silent"]}
+    assert live >= {"box_s8", "box_s16", "box_s32", "cls_s8", "score_sum_s8"}, cos
+    low = {k: v for k, v in cos.items() if k in live and v["cosine"] < 0.99}
+    assert not low, f"RKNN simulator vs ORT FP32 below 0.99: {low}"
+    assert all(v["cosine"] >= 0.99 for v in doc["cosine"]["onnxruntime"].values() if not v["silent"])
+    assert set(doc["evaluation"]["cosine_images"]).isdisjoint(c["key"] for c in doc["calibration"]["images"])
+
+
+def test_calibration_list_is_20_validation_images_reproducible_from_the_seed(exported):
+    _, out, manifest_path, imgsz = exported
+    doc = json.loads((out / "export.json").read_text())
+    cal = doc["calibration"]
+    assert cal["count"] == 20 and len(cal["images"]) == 20 and cal["seed"] == 7 and cal["split"] == "val"
+    m = Manifest.read(manifest_path)
+    val = {s.key: s for s in m.select(split="val")}
+    assert all(c["key"] in val and val[c["key"]].sha256 == c["sha256"] for c in cal["images"])
+    redraw = calibration.select(m, CalibConfig(seed=7), imgsz=imgsz)
+    assert [s.key for s in redraw] == [c["key"] for c in cal["images"]]
