@@ -28,7 +28,8 @@ def _chunks(m: int) -> list[tuple[int, int]]:
 def _plan(radius: int, n_entries: int) -> tuple[int, int]:
     """Chunks m and per-chunk radius r = floor(radius / m) with the least expected work per query.
 
-    Work per query ~ probes * (1 + 3 * candidates per probe); candidates per probe = n_entries / 2^width.
+    Work per query ~ probes * (1 + candidates per probe), candidates per probe = n_entries / 2^width: a probe and a
+    candidate cost about the same (~0.1 us each, measured at 30k x 11 codes, radius 10: (4, 2) 10 s, (3, 3) 19 s).
     Chunks are at most 22 bits wide (a 4M-entry bucket table).
     """
     best = None
@@ -38,7 +39,7 @@ def _plan(radius: int, n_entries: int) -> tuple[int, int]:
         if width > MAX_WIDTH:
             continue
         probes = m * sum(_n_choose_k(width, k) for k in range(r + 1))
-        cost = probes * (1 + 3 * n_entries / 2.0 ** width)
+        cost = probes * (1 + n_entries / 2.0 ** width)
         if best is None or cost < best[0]:
             best = (cost, m, r)
     return best[1], best[2]
