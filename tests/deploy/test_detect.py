@@ -74,8 +74,8 @@ def test_tracked_ranging_beats_raw_boxes(axial_clip):
         if ekf is not None:
             assert {o.track_id for r in recs for o in r.objects} == {1}
     assert results["raw"] < 0.06              # 3 % box noise -> a few % distance noise
-    # the paper's random-walk size lags this 9 m/s approach: no better than raw here (benchmarks/ranging.py)
-    assert results["paper"] < 1.5 * results["raw"]
+    # the paper's random-walk size lags this 9 m/s recession a little; the size velocity removes the lag
+    assert results["paper"] < results["raw"]
     assert results["size_velocity"] < 0.7 * results["raw"]
 
 
