@@ -93,37 +93,46 @@ def verify_candidates(manifest: Manifest, candidates: list[NearPair], min_inlier
                       cache: phash.DedupeCache, progress: Callable[[Iterable], Iterable] | None = None
                       ) -> list[NearPair]:
     """The candidates that pass the geometric check, with their inliers and transform."""
+    from concurrent.futures import ThreadPoolExecutor
+
     import cv2
 
     samples = manifest.samples
-    feats: dict[int, verify.Features] = {}
 
     def features(i: int) -> verify.Features:
-        if i not in feats:
-            path = manifest.image_path(samples[i])
-            gray = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
-            if gray is None:
-                raise DataError("image cannot be decoded", file=str(path),
-                                fix="re-run `dsops ingest` (it quarantines unreadable images) or remove the file")
-            feats[i] = verify.features(gray)
-        return feats[i]
+        path = manifest.image_path(samples[i])
+        gray = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+        if gray is None:
+            raise DataError("image cannot be decoded", file=str(path),
+                            fix="re-run `dsops ingest` (it quarantines unreadable images) or remove the file")
+        return verify.features(gray)
 
+    def ordered(p: NearPair) -> tuple[int, int, bool]:
+        # Checks are stored in sha order (smaller sha first), so one entry serves either sample order.
+        flip = samples[p.a].sha256 > samples[p.b].sha256
+        return (p.b, p.a, flip) if flip else (p.a, p.b, flip)
+
+    todo = [p for p in candidates if cache.pair_key(samples[p.a].sha256, samples[p.b].sha256) not in cache.pairs]
+    needed = sorted({i for p in todo for i in (p.a, p.b)})
+    # OpenCV releases the GIL in decoding, ORB and matching: threads use every core, in a fixed result order.
+    with ThreadPoolExecutor(max_workers=phash.workers()) as pool:
+        feats = dict(zip(needed, pool.map(features, needed)))
+
+        def run_check(p: NearPair) -> verify.Check:
+            lo, hi, _ = ordered(p)
+            return verify.check(feats[lo], feats[hi], phash.WINDOWS[p.window], p.window_of == hi)
+
+        checks = pool.map(run_check, todo)
+        for p, c in zip(todo, progress(checks, total=len(todo), desc="check candidates") if progress else checks):
+            cache.put_pair(cache.pair_key(samples[p.a].sha256, samples[p.b].sha256), c.to_list())
+    feats.clear()
     out = []
-    for p in (progress(candidates, total=len(candidates), desc="check candidates") if progress else candidates):
-        sa, sb = samples[p.a].sha256, samples[p.b].sha256
-        key = cache.pair_key(sa, sb)
-        hit = cache.pairs.get(key)
-        flip = sa > sb  # stored in sha order (smaller sha first) so one entry serves either sample order
-        if hit is None:
-            lo, hi = (p.b, p.a) if flip else (p.a, p.b)
-            c = verify.check(features(lo), features(hi), phash.WINDOWS[p.window], p.window_of == hi)
-            cache.put_pair(key, c.to_list())
-        else:
-            c = verify.Check.from_list(hit)
+    for p in candidates:
+        c = verify.Check.from_list(cache.pairs[cache.pair_key(samples[p.a].sha256, samples[p.b].sha256)])
         if not c.confirmed(min_inliers):
             continue
         m = c.transform
-        if m is not None and flip:
+        if m is not None and ordered(p)[2]:
             m = tuple(float(x) for x in cv2.invertAffineTransform(np.array(m).reshape(2, 3)).reshape(-1))
         out.append(replace(p, inliers=c.inliers, transform=m))
     return out

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import os
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Callable, Iterable, Sequence
 
@@ -123,6 +124,11 @@ class DedupeCache:
         self.dirty = False
 
 
+def workers() -> int:
+    """Threads for image work: the cores this process may use."""
+    return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1))
+
+
 def hash_images(items: Sequence[tuple[str, Path]], cache: DedupeCache | None = None,
                 progress: Callable[[Iterable], Iterable] | None = None) -> np.ndarray:
     """(N, len(WINDOWS)) uint64 for ``items`` = [(sha256, path)]; each distinct sha256 is hashed once."""
@@ -136,8 +142,11 @@ def hash_images(items: Sequence[tuple[str, Path]], cache: DedupeCache | None = N
         else:
             todo.setdefault(sha, []).append(i)
     jobs = list(todo.items())
-    for sha, rows in (progress(jobs, total=len(jobs), desc="perceptual hashes") if progress else jobs):
-        h = hash_file(items[rows[0]][1])
-        cache.put(sha, h)
-        out[rows] = h
+    # OpenCV releases the GIL while decoding and resizing, so threads use every core (and need no fork).
+    with ThreadPoolExecutor(max_workers=workers()) as pool:
+        results = pool.map(lambda job: hash_file(items[job[1][0]][1]), jobs)
+        for (sha, rows), h in zip(jobs, progress(results, total=len(jobs), desc="perceptual hashes")
+                                  if progress else results):
+            cache.put(sha, h)
+            out[rows] = h
     return out

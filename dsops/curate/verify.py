@@ -26,7 +26,8 @@ MIN_RATIO = 0.5         # ... or by the share of keypoints that are inliers (wit
 RATIO_INLIERS = 12
 MAX_MAD = 4.0           # grey levels (of 255) between aligned thumbnails of two featureless copies
 THUMB = 32
-VERIFY_VERSION = f"orb{FEATURES}-side{SIDE}-sim-ransac{RANSAC_PX}-thumb{THUMB}-v2"
+BASE = 64               # whole-image grey kept per image, windows cut from it for the thumbnail difference
+VERIFY_VERSION = f"orb{FEATURES}-side{SIDE}-sim-ransac{RANSAC_PX}-thumb{THUMB}-base{BASE}-v3"
 
 
 @dataclass(frozen=True)
@@ -57,13 +58,13 @@ class Features:
     scale: float            # SIDE / longer side of the original image
     points: np.ndarray      # (K, 2) float32 at SIDE scale
     descriptors: np.ndarray | None  # (K, 32) uint8
-    base: np.ndarray        # (128, 128) float32 grey, the whole image squeezed (as phash does)
+    base: np.ndarray        # (BASE, BASE) uint8 grey, the whole image squeezed (as phash does); 4 KB per image
 
 
 def features(gray: np.ndarray) -> Features:
     import cv2
 
-    base = cv2.resize(gray, (128, 128), interpolation=cv2.INTER_AREA).astype(np.float32)
+    base = cv2.resize(gray, (BASE, BASE), interpolation=cv2.INTER_AREA)
     h, w = gray.shape[:2]
     scale = SIDE / max(h, w)
     small = cv2.resize(gray, (max(1, round(w * scale)), max(1, round(h * scale))), interpolation=cv2.INTER_AREA)
@@ -80,12 +81,12 @@ def thumbnail_difference(a: Features, b: Features, window: tuple[float, float, f
     import cv2
 
     def cut(f: Features) -> np.ndarray:
-        x0, y0, x1, y1 = (round(v * 128) for v in window)
+        x0, y0, x1, y1 = (round(v * BASE) for v in window)
         return f.base[y0:y1, x0:x1]
 
     ta = a.base if window_of_b else cut(a)
     tb = cut(b) if window_of_b else b.base
-    small = [cv2.resize(t, (THUMB, THUMB), interpolation=cv2.INTER_AREA) for t in (ta, tb)]
+    small = [cv2.resize(t, (THUMB, THUMB), interpolation=cv2.INTER_AREA).astype(np.float32) for t in (ta, tb)]
     return float(np.abs(small[0] - small[1]).mean())
 
 

@@ -94,7 +94,9 @@ def dronenet_manifest(dronenet):
 
     spec = SourceSpec(str(dronenet / "normalized-labels"), "yolo", "generalization", images=str(dronenet / "images"),
                       classes=str(dronenet / "drone.names"))
-    m, _ = ingest([spec], name="dronenet", class_map=ClassMap(rename={"Drone": "drone"}), progress=False)
+    # header reads only: the split decodes every image for its hashes anyway
+    m, _ = ingest([spec], name="dronenet", class_map=ClassMap(rename={"Drone": "drone"}), decode=False,
+                  progress=False)
     return apply_list_splits(m, {"train": dronenet / "train.txt", "test": dronenet / "test.txt"})
 
 
