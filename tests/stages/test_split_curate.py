@@ -1,7 +1,7 @@
 """The split and curate stages in a real pipeline: ingest -> split -> curate, then a rerun skips them.
 
-The images are rendered beforehand in this process (workers=1): the synth stage forks a pool, and a fork after
-OpenCV has started its threads (earlier tests in the same process) can hang the children."""
+The images are rendered beforehand in this process with one worker: starting the synth stage's process pool
+costs more than these 16 small frames take to draw."""
 import json
 
 import yaml
