@@ -44,3 +44,26 @@ stages:
       max_errors: 0            # any error fails the run here, before training sees the data
     outputs:
       report: validate/report.json
+
+  split:
+    kind: split
+    inputs:
+      manifest: ingest.manifest
+    params:                    # schemas/stage-split.schema.json
+      seed: 0
+      subsets:
+        custom: {test: 0.2, val: 0.1}   # the paper's 80/20 custom-target proportion; val (calibration) from train
+    outputs:
+      manifest: split/manifest.jsonl
+      report: split/report.json
+
+  curate:
+    kind: curate
+    inputs:
+      manifest: split.manifest
+      split_report: split.report
+    params: {}                 # schemas/stage-curate.schema.json: dedupe thresholds, validation gate, card
+    outputs:
+      report: curate/dedupe.json
+      validation: curate/validation.json
+      card: curate/card
