@@ -119,9 +119,12 @@ def main(argv=None) -> int:
         r["sim-raw"], _ = errors(ranger, cid, real, sim)
         r["sim-ekf"], _ = errors(ranger, cid, real, track_widths(times, sim, EKFConfig()))
         r["sim-ekf-sv"], _ = errors(ranger, cid, real, track_widths(times, sim, EKFConfig(size_velocity=True)))
-        if backend is not None:
-            if cls not in backend.names:
-                raise SystemExit(f"the model has no class {cls!r} (its classes: {backend.names})")
+        if backend is not None and cls not in backend.names:
+            print(f"note: the model has no class {cls!r} (its classes: {backend.names}): no model columns for "
+                  f"{rng_name} at {focal:g} mm")
+            r.update({"model-raw": float("nan"), "model-hits": 0, "model-ekf": float("nan"),
+                      "model-ekf-sv": float("nan")})
+        elif backend is not None:
             model_cid = list(backend.names).index(cls)
             det = []
             for (_, img, o) in frames:
@@ -148,7 +151,8 @@ def main(argv=None) -> int:
     summary = {}
     for name in PAPER:
         sub = [r for r in rows if r["range"] == name]
-        summary[name] = {c: float(np.mean([r[c] for r in sub])) for c in cols}
+        summary[name] = {c: float(np.nanmean([r[c] for r in sub])) if any(np.isfinite(r[c]) for r in sub)
+                         else float("nan") for c in cols}
         print(f"{name:8s} {'mean':>5s} {'':>12s} " + " ".join(f"{100 * summary[name][c]:10.2f}%" for c in cols) +
               ("        " if backend else "") + f"   {100 * PAPER[name]:.2f}%")
     print(f"({time.perf_counter() - t0:.1f} s)")
