@@ -77,6 +77,9 @@ def export_onnx(model: nn.Module, path: str | Path, imgsz: int | tuple[int, int]
     if h % smax or w % smax or h <= 0 or w <= 0:
         raise UsageError(f"image size {h}x{w} is not a multiple of the model's largest stride {smax}",
                          fix=f"use e.g. {max(smax, round(h / smax) * smax)}")
+    if names is not None and len(names) != model.nc:
+        raise UsageError(f"{len(names)} class names for a model with nc={model.nc}",
+                         fix="pass one name per class, in class-index order")
     wrapped = export_model(model, head)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

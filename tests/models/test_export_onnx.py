@@ -92,6 +92,8 @@ def test_export_metadata_opsets_and_errors(tmp_path):
         export_onnx(model, tmp_path / "x.onnx", 64, opset=20)
     with pytest.raises(UsageError, match="multiple of the model's largest stride"):
         export_onnx(model, tmp_path / "x.onnx", 100)
+    with pytest.raises(UsageError, match="1 class names for a model with nc=2"):
+        export_onnx(model, tmp_path / "x.onnx", 64, names=["drone"])
     with pytest.raises(UsageError, match="unknown head"):
         export_onnx(model, tmp_path / "x.onnx", 64, head="raw")
     assert not (tmp_path / "x.onnx").exists()
