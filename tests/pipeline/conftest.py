@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from pipeline_toys import HERE, TOY_PIPELINE
+from .pipeline_toys import HERE, TOY_PIPELINE
 
 
 @pytest.fixture

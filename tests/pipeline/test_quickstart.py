@@ -5,7 +5,7 @@ import json
 
 import pytest
 
-from pipeline_toys import HERE
+from .pipeline_toys import HERE
 from dsops.cli import main
 from dsops.core.manifest import Manifest
 

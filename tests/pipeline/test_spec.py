@@ -6,7 +6,7 @@ import pytest
 from dsops.core.errors import UsageError
 from dsops.pipeline import load_pipeline
 
-from pipeline_toys import TOY_PIPELINE
+from .pipeline_toys import TOY_PIPELINE
 
 
 def load_error(tmp_path, text) -> UsageError:
