@@ -1,7 +1,11 @@
-"""pipelines/quickstart.yaml (synth -> ingest -> validate) on a copy in tmp_path, shrunk to a few images."""
+"""pipelines/quickstart.yaml on a copy in tmp_path, shrunk to a few images.
+
+The data stages (synth -> ingest -> validate, split -> curate) run for real; the copy leaves out training and
+export, whose own tests cover them, so this stays a fast test of the runner's skip / rerun rules on the real file."""
 from __future__ import annotations
 
 import json
+import re
 
 import pytest
 
@@ -10,6 +14,15 @@ from dsops.cli import main
 from dsops.core.manifest import Manifest
 
 QUICKSTART = HERE.parents[1] / "pipelines" / "quickstart.yaml"
+DATA_STAGES = ("synth", "ingest", "validate", "split", "curate")
+
+
+def data_stages_only(text: str) -> str:
+    """The pipeline text without the stage blocks (two-space-indented `name:` lines) that are not data stages."""
+    blocks = re.split(r"(?m)^(?=  [a-z_]+:\s*$)", text)
+    kept = [b for b in blocks if not re.match(r"  [a-z_]+:", b) or b.split(":")[0].strip() in DATA_STAGES]
+    assert len(kept) == 1 + len(DATA_STAGES), "the quickstart lost one of its data stages"
+    return "".join(kept)
 
 
 @pytest.fixture
@@ -19,7 +32,7 @@ def quickstart(tmp_path):
     path = tmp_path / "pipelines" / "quickstart.yaml"
     path.parent.mkdir()
     # the real file, with fewer and smaller images so the test takes seconds
-    path.write_text(text.replace("num_images: 400", "num_images: 6\n      image_size: [160, 120]")
+    path.write_text(data_stages_only(text).replace("num_images: 400", "num_images: 6\n      image_size: [160, 120]")
                         .replace("width_px: [12, 150]", "width_px: [8, 40]"))
     return path
 
@@ -30,7 +43,11 @@ def dsops_run(path, capsys, *extra) -> tuple[int, dict]:
 
 
 def statuses(doc) -> dict:
-    return {s["name"]: s["status"] for s in doc["stages"]}
+    return {s["name"]: s["status"] for s in doc["stages"] if s["name"] in DATA_STAGES}
+
+
+def only(changed: set, yes: str, no: str) -> dict:
+    return {name: yes if name in changed else no for name in DATA_STAGES}
 
 
 def edit(path, old, new):
@@ -41,7 +58,7 @@ def edit(path, old, new):
 
 def test_quickstart_runs_then_skips_then_reruns_only_what_an_edit_touches(quickstart, capsys):
     code, doc = dsops_run(quickstart, capsys)
-    assert code == 0 and statuses(doc) == {"synth": "ran", "ingest": "ran", "validate": "ran"}
+    assert code == 0 and statuses(doc) == only(set(DATA_STAGES), "ran", "")
     work = quickstart.parent.parent / "work"
     manifest = Manifest.read(work / "ingest" / "manifest.jsonl")
     assert len(manifest) == 6 and manifest.classes == ["drone1", "drone2", "drone3"]
@@ -53,15 +70,15 @@ def test_quickstart_runs_then_skips_then_reruns_only_what_an_edit_touches(quicks
 
     edit(quickstart, "max_errors: 0", "max_errors: 3")
     code, doc = dsops_run(quickstart, capsys, "--dry-run")
-    assert statuses(doc) == {"synth": "would-skip", "ingest": "would-skip", "validate": "would-run"}
+    assert statuses(doc) == only({"validate"}, "would-run", "would-skip")
     assert doc["stages"][2]["reasons"] == ["params changed (max_errors: 0 -> 3)"]
     code, doc = dsops_run(quickstart, capsys)
-    assert statuses(doc) == {"synth": "skipped", "ingest": "skipped", "validate": "ran"}
+    assert statuses(doc) == only({"validate"}, "ran", "skipped")
 
-    edit(quickstart, "subset: custom", "subset: generalization")
+    edit(quickstart, "custom: {test: 0.2, val: 0.1}", "custom: {test: 0.5, val: 0.1}")
     code, doc = dsops_run(quickstart, capsys)
-    assert statuses(doc) == {"synth": "skipped", "ingest": "ran", "validate": "ran"}
-    assert doc["stages"][2]["reasons"] == ["input manifest changed"]
+    assert statuses(doc) == only({"split", "curate"}, "ran", "skipped")
+    assert doc["stages"][4]["reasons"] == ["input manifest changed", "input split_report changed"]
 
     edit(quickstart, "seed: 0", "seed: 1")
     code, doc = dsops_run(quickstart, capsys)
@@ -74,7 +91,7 @@ def test_a_tampered_output_is_noticed_and_rebuilt(quickstart, capsys):
     good = image.read_bytes()
     image.write_bytes(good[:200])
     code, doc = dsops_run(quickstart, capsys)
-    assert code == 0 and statuses(doc) == {"synth": "ran", "ingest": "skipped", "validate": "skipped"}
+    assert code == 0 and statuses(doc) == only({"synth"}, "ran", "skipped")
     assert doc["stages"][0]["reasons"] == ["output dataset changed since it was written"]
     assert image.read_bytes() == good
 
