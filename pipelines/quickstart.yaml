@@ -67,3 +67,33 @@ stages:
       report: curate/dedupe.json
       validation: curate/validation.json
       card: curate/card
+
+  train:
+    kind: train
+    description: ADG-YOLO on the split's train part, validated on val each 10 epochs; bf16 + channels_last on AMX CPUs
+    inputs:
+      manifest: split.manifest
+    params:                    # schemas/train-config.schema.json (defaults: the paper's recipe)
+      model: adg-yolo
+      imgsz: 256
+      epochs: 40               # ~10 min on 2 idle cores (not yet timed on this file; 200 frames at 160 px, 50 epochs: 12 min, val mAP50 0.89)
+      batch: 16
+      nbs: 16                  # no gradient accumulation: more steps for a short schedule
+      close_mosaic: 5
+      warmup_epochs: 2
+      val_interval: 10
+      workers: 1
+      seed: 0
+    outputs:
+      run: train/run
+
+  evaluate:
+    kind: evaluate
+    inputs:
+      run: train.run
+      manifest: split.manifest
+    params: {split: test}      # schemas/stage-evaluate.schema.json: COCO mAP50 / mAP50-95, P, R per class, speed
+    outputs:
+      report: evaluate/report.json
+      markdown: evaluate/report.md
+      predictions: evaluate/predictions.jsonl
