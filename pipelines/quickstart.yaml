@@ -1,4 +1,5 @@
-# dsops quickstart: synthetic drones -> manifest -> validation, about a minute on 2 CPU cores, nothing downloaded.
+# dsops quickstart: synthetic drones -> manifest -> validation -> split -> curate -> train -> evaluate -> INT8 export,
+# on 2 CPU cores, nothing downloaded.
 #
 #   dsops run pipelines/quickstart.yaml              # outputs, lock file and logs in ./work/quickstart/
 #   dsops run pipelines/quickstart.yaml              # again: every stage is skipped (nothing changed)
@@ -17,7 +18,7 @@ stages:
       classes: [drone1, drone2, drone3]
       max_objects: 3
       background_fraction: 0.1
-      width_px: [12, 150]      # box widths from tiny (far) to large (near)
+      width_px: [20, 150]      # box widths from far to near (a short CPU schedule learns >= 20 px drones)
       seed: 0
     outputs:
       dataset: synth/dataset
@@ -75,8 +76,8 @@ stages:
       manifest: split.manifest
     params:                    # schemas/train-config.schema.json (defaults: the paper's recipe)
       model: adg-yolo
-      imgsz: 256
-      epochs: 40               # ~10 min on 2 idle cores (not yet timed on this file; 200 frames at 160 px, 50 epochs: 12 min, val mAP50 0.89)
+      imgsz: 320
+      epochs: 30
       batch: 16
       nbs: 16                  # no gradient accumulation: more steps for a short schedule
       close_mosaic: 5
@@ -97,3 +98,16 @@ stages:
       report: evaluate/report.json
       markdown: evaluate/report.md
       predictions: evaluate/predictions.jsonl
+
+  export:
+    kind: export
+    description: FP32 ONNX, ONNX Runtime INT8 and RKNN INT8 (RK3588S, simulator-evaluated), 20 val images to calibrate
+    inputs:
+      run: train.run
+      manifest: split.manifest
+    params:                    # schemas/stage-export.schema.json
+      imgsz: 320
+      calib: {count: 20, seed: 0}
+      max_map50_drop: 1.0      # INT8 may lose at most 1 mAP50 point against FP32, else the run fails
+    outputs:
+      export: export
