@@ -56,3 +56,15 @@ def make_image():
         return path
 
     return make
+
+
+@pytest.fixture
+def one_torch_thread():
+    """One intra-op torch thread. Small models on a shared 2-core machine: OpenMP's spinning barriers make two
+    contending threads ~10x slower than one. Folders of torch-heavy tests make it autouse in their conftest."""
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)

@@ -60,9 +60,5 @@ def realistic_model():
 
 
 @pytest.fixture(autouse=True)
-def _one_torch_thread():
-    """Small models on a shared 2-core machine: one intra-op thread is ~10x faster than two contending ones."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+def _one_torch_thread(one_torch_thread):
+    """Every test here runs on one torch thread (see tests/conftest.py)."""

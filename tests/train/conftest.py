@@ -21,11 +21,5 @@ def synth_manifest(synth_dataset, tmp_path_factory):
 
 
 @pytest.fixture(autouse=True)
-def one_thread():
-    """One intra-op thread: on 2 shared cores OpenMP's spinning barriers make 2 threads 10x slower under load."""
-    import torch
-
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+def _one_torch_thread(one_torch_thread):
+    """Every test here runs on one torch thread (see tests/conftest.py)."""
