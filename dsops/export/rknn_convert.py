@@ -41,6 +41,9 @@ class RknnResult:
 
 def make_job(cfg: RknnConfig, onnx: Path, rknn: Path, dataset: Path, work: Path, simulate: list[Path],
              analysis_inputs: list[Path]) -> dict:
+    """The worker's job file. Every path is made absolute: the worker runs with ``work`` as its folder."""
+    onnx, rknn, dataset, work = (Path(p).resolve() for p in (onnx, rknn, dataset, work))
+    simulate, analysis_inputs = [Path(p).resolve() for p in simulate], [Path(p).resolve() for p in analysis_inputs]
     job = {
         "kind": "dsops.rknn-job", "schema_version": 1, "onnx": str(onnx), "rknn": str(rknn),
         "config": {"target_platform": cfg.target_platform, "mean_values": MEAN_VALUES, "std_values": STD_VALUES,
@@ -117,7 +120,7 @@ def convert(cfg: RknnConfig, python: Path, onnx: Path, rknn: Path, calib: list[P
     """Quantize ``onnx`` to ``rknn`` on the calibration arrays; simulate ``simulate`` inputs; return the outputs."""
     work.mkdir(parents=True, exist_ok=True)
     dataset = work / "dataset.txt"
-    dataset.write_text("".join(f"{p}\n" for p in calib), encoding="utf-8")
+    dataset.write_text("".join(f"{Path(p).resolve()}\n" for p in calib), encoding="utf-8")  # read from ``work``
     job = make_job(cfg, onnx, rknn, dataset, work, simulate, list(analysis_inputs))
     result = run_job(job, python, work, cfg.timeout_s)
     if len(result["outputs"]) != len(simulate):

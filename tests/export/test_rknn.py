@@ -38,6 +38,16 @@ def test_a_job_that_breaks_its_schema_is_refused_before_running(tmp_path):
         rknn_convert.make_job(cfg, tmp_path / "m.onnx", tmp_path / "m.rknn", tmp_path / "d.txt", tmp_path, [], [])
 
 
+def test_job_paths_are_absolute_because_the_worker_runs_in_its_own_folder(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    job = rknn_convert.make_job(RknnConfig(), Path("out/m.onnx"), Path("out/m.rknn"), Path("out/d.txt"),
+                                Path("out/work"), [Path("out/in0.npy")], [])
+    assert job["onnx"] == str(tmp_path / "out" / "m.onnx") and job["rknn"] == str(tmp_path / "out" / "m.rknn")
+    assert job["build"]["dataset"] == str(tmp_path / "out" / "d.txt")
+    assert job["simulate"]["inputs"] == [str(tmp_path / "out" / "in0.npy")]
+    assert job["result"] == str(tmp_path / "out" / "work" / "result.json")
+
+
 def test_the_environment_reports_its_toolkit_and_pins(rknn_py):
     v = rknn_env.probe(rknn_py)
     assert v["rknn-toolkit2"] in ("2.5.0", "2.3.2")
