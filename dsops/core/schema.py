@@ -9,7 +9,7 @@ from pathlib import Path
 
 from dsops.core.errors import UsageError
 
-SCHEMA_DIR = Path(__file__).resolve().parents[2] / "schemas"
+SCHEMA_DIR = Path(__file__).resolve().parents[1] / "schemas"   # dsops/schemas: a link to the repo's schemas/, packaged
 
 
 @lru_cache(maxsize=None)
