@@ -6,6 +6,8 @@ loader workers or DDP ranks produced it, and a resumed run sees exactly the data
 """
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import cv2
@@ -16,7 +18,7 @@ from torch.utils.data import Dataset
 from dsops.core.errors import DataError
 from dsops.core.manifest import Manifest
 from dsops.core.types import Sample
-from dsops.data.letterbox import pad_to_square, resize_long_side
+from dsops.data.letterbox import fit_long_side, pad_to_square, resize_to
 from dsops.data.mosaic import mosaic4
 
 
@@ -24,11 +26,29 @@ def item_seed(seed: int, epoch: int, index: int) -> int:
     return int(np.random.SeedSequence([seed, epoch, index]).generate_state(1)[0])
 
 
-def read_rgb(path: Path) -> np.ndarray:
-    img = cv2.imread(str(path), cv2.IMREAD_COLOR)
+_REDUCED = {1: cv2.IMREAD_COLOR, 2: cv2.IMREAD_REDUCED_COLOR_2, 4: cv2.IMREAD_REDUCED_COLOR_4,
+            8: cv2.IMREAD_REDUCED_COLOR_8}
+
+
+def read_rgb(path: Path, reduce: int = 1) -> np.ndarray:
+    """Decode to RGB as the pixels are stored: boxes are drawn on those (LabelImg ignores EXIF orientation, and so
+    does ingest). ``reduce`` 2/4/8 lets libjpeg decode a JPEG straight at 1/reduce scale (DCT scaling)."""
+    img = cv2.imread(str(path), _REDUCED[reduce] | cv2.IMREAD_IGNORE_ORIENTATION)
     if img is None:
         raise DataError("cannot decode image", file=str(path), fix="re-run `dsops validate`; the file may be corrupt")
     return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+
+
+def jpeg_reduction(width: int, height: int, imgsz: int) -> int:
+    """The largest DCT scale (1, 2, 4, 8) that still decodes a width x height JPEG to >= imgsz on its long side.
+
+    A 1920x1080 frame trained at 640 decodes at 960x540 in about a third of the time of a full decode, and the
+    resize that follows still only shrinks.
+    """
+    k = 8
+    while k > 1 and -(-max(width, height) // k) < imgsz:
+        k //= 2
+    return k
 
 
 class DetectionDataset(Dataset):
@@ -59,9 +79,14 @@ class DetectionDataset(Dataset):
         """Image resized to long side imgsz, and its boxes ``(N, 5)`` [cls, x1, y1, x2, y2] in that frame."""
         if self._cache is not None and self._cache[i] is not None:
             return self._cache[i]
-        s = self.samples[i]
-        img, r = resize_long_side(read_rgb(self.paths[i]), self.imgsz)
-        h, w = img.shape[:2]
+        s, path = self.samples[i], self.paths[i]
+        k = jpeg_reduction(s.width, s.height, self.imgsz) if path.suffix.lower() in (".jpg", ".jpeg") else 1
+        img = read_rgb(path, k)
+        if img.shape[:2] != (-(-s.height // k), -(-s.width // k)):
+            raise DataError(f"image is {img.shape[1]}x{img.shape[0]} (decoded at 1/{k}), the manifest says "
+                            f"{s.width}x{s.height}", file=str(path), fix="re-ingest: the file changed since")
+        w, h, r = fit_long_side(s.width, s.height, self.imgsz)
+        img = resize_to(img, w, h)
         b = np.array([[bx.cls, bx.x1, bx.y1, bx.x2, bx.y2] for bx in s.boxes], np.float32).reshape(-1, 5)
         b[:, 1:] *= r
         b[:, [1, 3]] = b[:, [1, 3]].clip(0, w)  # DroneNet boxes stick out by a hair; clip once here
@@ -70,6 +95,21 @@ class DetectionDataset(Dataset):
         if self._cache is not None:
             self._cache[i] = out
         return out
+
+    def fill_cache(self, progress: bool = True) -> int:
+        """Decode every image once (threads: OpenCV releases the GIL) before loader workers fork, so they share
+        one copy instead of each filling its own; returns the bytes held."""
+        if self._cache is None:
+            return 0
+        todo = [i for i, c in enumerate(self._cache) if c is None]
+        with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
+            it = pool.map(self.load, todo)
+            if progress:
+                from tqdm import tqdm
+                it = tqdm(it, total=len(todo), desc="caching images", unit="img", leave=False)
+            for _ in it:
+                pass
+        return sum(c[0].nbytes for c in self._cache)
 
     def __getitem__(self, i: int):
         rng = np.random.default_rng(item_seed(self.seed, self.epoch, i))

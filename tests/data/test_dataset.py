@@ -79,3 +79,58 @@ def test_epoch_sampler_shards_a_global_batch_over_ranks():
     # global batch k of one process == rank 0's batch k + rank 1's batch k
     assert one[:4] == r0[:2] + r1[:2] and one[4:8] == r0[2:4] + r1[2:4]
     assert len(r0) == len(r1) == 6  # 10 padded to 12 so both ranks get full, aligned batches
+
+
+def test_jpeg_reduction_keeps_the_long_side_at_least_imgsz():
+    from dsops.data.dataset import jpeg_reduction
+
+    assert jpeg_reduction(1920, 1080, 640) == 2   # 960 >= 640; 480 would be too small
+    assert jpeg_reduction(1920, 1080, 960) == 2 and jpeg_reduction(1920, 1080, 961) == 1
+    assert jpeg_reduction(5000, 3000, 320) == 8
+    assert jpeg_reduction(320, 240, 320) == 1 and jpeg_reduction(462, 280, 320) == 1
+
+
+def test_reduced_jpeg_decode_matches_a_full_decode_and_resize(tmp_path):
+    import cv2
+
+    from dsops.core.types import Box, Sample, Source
+    from dsops.data.dataset import read_rgb
+    from dsops.data.letterbox import resize_to
+
+    yy, xx = np.mgrid[0:1080, 0:1920]
+    img = np.dstack([(xx // 7) % 256, (yy // 5) % 256, ((xx + yy) // 11) % 256]).astype(np.uint8)
+    cv2.imwrite(str(tmp_path / "big.jpg"), img, [cv2.IMWRITE_JPEG_QUALITY, 95])
+    s = Sample(image="big.jpg", sha256="0" * 64, width=1920, height=1080, source="src",
+               boxes=(Box(0, 300.0, 200.0, 900.0, 600.0),))
+    m = Manifest("big", ["drone"], [Source("src", str(tmp_path), "voc")], [s])
+    ds = DetectionDataset(m, m.samples, 640)
+    fast, boxes = ds.load(0)
+    full = resize_to(read_rgb(tmp_path / "big.jpg"), 640, 360)
+    assert fast.shape == full.shape == (360, 640, 3)
+    assert np.abs(fast.astype(int) - full.astype(int)).mean() < 2.0  # DCT scaling vs area resize: same picture
+    assert np.allclose(boxes[0, 1:], [100, 200 / 3, 300, 200])  # boxes scale with the original size
+
+
+def test_exif_orientation_is_ignored_as_ingest_and_labelimg_do(tmp_path):
+    from PIL import Image
+
+    from dsops.data.dataset import read_rgb
+
+    pixels = np.zeros((40, 80, 3), np.uint8)
+    pixels[:, :40] = 255  # left half white: rotating by EXIF would move it
+    exif = Image.Exif()
+    exif[0x0112] = 6  # "rotate 90 CW to display"
+    Image.fromarray(pixels).save(tmp_path / "rot.jpg", exif=exif, quality=95)
+    img = read_rgb(tmp_path / "rot.jpg")
+    assert img.shape == (40, 80, 3) and img[:, :30].mean() > 200 and img[:, 50:].mean() < 50
+
+
+def test_ram_cache_is_filled_once_and_gives_the_same_items(manifest):
+    cached, plain = _dataset(manifest, cache=True), _dataset(manifest)
+    held = cached.fill_cache(progress=False)
+    assert held == sum(c[0].nbytes for c in cached._cache) > 0 and all(c is not None for c in cached._cache)
+    for i in (0, 3):
+        xa, ta, _ = cached[i]
+        xb, tb, _ = plain[i]
+        assert torch.equal(xa, xb) and torch.equal(ta, tb)
+    assert plain.fill_cache(progress=False) == 0
