@@ -40,12 +40,14 @@ def add_arguments(p) -> None:
     p.add_argument("--subset", choices=["custom", "generalization"])
     p.add_argument("--close-mosaic", type=int, dest="close_mosaic")
     p.add_argument("--cache", action="store_true", default=None, help="keep decoded images in RAM")
+    p.add_argument("--compile", action="store_true", default=None,
+                   help="torch.compile the train step (~20%% faster on CPU after a compile of minutes)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars (one line per epoch)")
     add_json_flag(p)
 
 
 OVERRIDES = ("model", "scale", "imgsz", "epochs", "batch", "lr0", "workers", "device", "threads", "precision", "augment", "seed",
-             "max_train_images", "subset", "close_mosaic", "cache")
+             "max_train_images", "subset", "close_mosaic", "cache", "compile")
 
 
 def run(args) -> int:

@@ -54,6 +54,7 @@ class TrainConfig:
     seed: int = 0
     deterministic: bool = True
     sync_bn: bool = False              # SyncBatchNorm under DDP
+    compile: bool = False              # torch.compile the train step: ~20 % faster on CPU, minutes to compile once
     # validation
     val_interval: int = 1              # validate every N epochs (always after the last)
     val_conf: float = 0.001

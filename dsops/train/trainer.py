@@ -126,9 +126,11 @@ class Trainer:
         self.compose = build_compose(self.pipeline, seed=cfg.seed)
         self.train_set = DetectionDataset(self.manifest, train, cfg.imgsz, augment=True, pipeline=self.compose,
                                           mosaic=cfg.mosaic, seed=cfg.seed, cache=cfg.cache)
+        self.cache_bytes = self.train_set.fill_cache(progress=self.progress and self.dist.main)
         self.local_batch = cfg.batch // self.dist.world
+        # compile: a batch of another size would trigger a second (minutes-long) compilation, so drop the ragged one
         self.loader = build_loader(self.train_set, batch=self.local_batch, workers=cfg.workers, shuffle=True,
-                                   seed=cfg.seed, rank=self.dist.rank, world=self.dist.world)
+                                   seed=cfg.seed, rank=self.dist.rank, world=self.dist.world, drop_last=cfg.compile)
 
     def _setup_model(self) -> None:
         from dsops.models import build_model
@@ -149,6 +151,8 @@ class Trainer:
         if self.dist.enabled:
             self.model = nn.parallel.DistributedDataParallel(
                 model, device_ids=[self.device.index] if self.device.type == "cuda" else None)
+        if cfg.compile:  # fuses BatchNorm + SiLU and the other memory-bound steps (train step only; EMA stays eager)
+            self.model = torch.compile(self.model)
         self.accumulate = max(round(cfg.nbs / cfg.batch), 1)
         wd = cfg.weight_decay * cfg.batch * self.accumulate / cfg.nbs
         self.optimizer = build_optimizer(unwrap(self.model), cfg, wd)
@@ -182,7 +186,9 @@ class Trainer:
             self._write_record()
         self.log(f"training {cfg.model} ({self.params / 1e6:.2f} M params) on {len(self.train_set)} images, "
                  f"val {len(self.val_samples)}, imgsz {cfg.imgsz}, batch {cfg.batch} x {self.dist.world} proc, "
-                 f"{self.device} {self.precision}{' channels_last' if self.channels_last else ''}, "
+                 f"{self.device} {self.precision}{' channels_last' if self.channels_last else ''}"
+                 f"{' compiled' if cfg.compile else ''}"
+                 f"{f', {self.cache_bytes / 2 ** 20:.0f} MB cached' if self.cache_bytes else ''}, "
                  f"epochs {self.start_epoch}..{cfg.epochs - 1}")
         metrics = {}
         for epoch in range(self.start_epoch, cfg.epochs):
@@ -314,7 +320,8 @@ class Trainer:
             "execution": {"device": str(self.device), "device_name": _device_name(self.device),
                           "precision": self.precision, "channels_last": self.channels_last,
                           "threads": torch.get_num_threads(), "world_size": self.dist.world,
-                          "workers": self.cfg.workers, "accumulate": self.accumulate,
+                          "workers": self.cfg.workers, "accumulate": self.accumulate, "compile": self.cfg.compile,
+                          "cache_mb": round(self.cache_bytes / 2 ** 20, 1),
                           "deterministic": self.cfg.deterministic},
             "seed": self.cfg.seed, "versions": package_versions(), "code": code_version(),
             "started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
