@@ -53,7 +53,7 @@ class TrainConfig:
     threads: int | None = None         # torch intra-op threads (None: all cores of this process)
     seed: int = 0
     deterministic: bool = True
-    sync_bn: bool = False              # SyncBatchNorm under DDP
+    sync_bn: bool = False              # DDP: BatchNorm statistics over all ranks (CUDA, and CPU / gloo)
     compile: bool = False              # torch.compile the train step: ~20 % faster on CPU, minutes to compile once
     # validation
     val_interval: int = 1              # validate every N epochs (always after the last)

@@ -142,11 +142,11 @@ class Trainer:
         self.model_config = model.config.to_dict()
         self.params = sum(p.numel() for p in model.parameters())
         self.ema = ModelEMA(model, cfg.ema_decay, cfg.ema_tau)
-        if self.dist.enabled and cfg.sync_bn:
-            if self.device.type != "cuda":
-                raise UsageError("sync_bn needs CUDA devices (torch's SyncBatchNorm has no CPU kernel)",
-                                 fix="set sync_bn: false for CPU / gloo runs")
-            model = nn.SyncBatchNorm.convert_sync_batchnorm(model)
+        if self.dist.enabled and cfg.sync_bn:  # after the EMA copy: the EMA and saved weights stay BatchNorm2d
+            from dsops.train.sync_bn import convert_sync_batchnorm  # torch's SyncBatchNorm has CUDA kernels only
+
+            model = (nn.SyncBatchNorm.convert_sync_batchnorm(model) if self.device.type == "cuda"
+                     else convert_sync_batchnorm(model))
         self.model = model
         if self.dist.enabled:
             self.model = nn.parallel.DistributedDataParallel(

@@ -110,18 +110,10 @@ def test_resume_refuses_a_fresh_folder_and_a_used_one(synth_manifest, tmp_path):
         Trainer(TrainConfig(**TINY), synth_manifest, tmp_path / "used")
 
 
-def _frozen_bn_forward(self, x):
-    """BatchNorm with its running statistics, in training too: removes the one legitimate 1-vs-N difference."""
-    return torch.nn.functional.batch_norm(x, self.running_mean, self.running_var, self.weight, self.bias, False, 0.0,
-                                          self.eps)
-
-
-def _ddp_worker(rank: int, world: int, port: int, cfg: dict, manifest: str, run: str, freeze_bn: bool) -> None:
+def _ddp_worker(rank: int, world: int, port: int, cfg: dict, manifest: str, run: str) -> None:
     os.environ.update(MASTER_ADDR="127.0.0.1", MASTER_PORT=str(port), RANK=str(rank), WORLD_SIZE=str(world),
                       LOCAL_RANK=str(rank))
     torch.set_num_threads(1)
-    if freeze_bn:
-        torch.nn.BatchNorm2d.forward = _frozen_bn_forward
     train(TrainConfig(**cfg), manifest, run, progress=False)
 
 
@@ -131,38 +123,32 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def _one_and_two(cfg: dict, manifest, root: Path, freeze_bn: bool, monkeypatch):
+# Same global batch: 2 ranks see exactly the images and augmentations 1 process sees (EpochSampler, per-item
+# seeds), every rank normalises the loss by the global target sum, DDP averages gradients, and sync_bn makes
+# BatchNorm normalise over the global batch (dsops.train.sync_bn on gloo). Measured: the fp32 per-epoch losses
+# differ by at most one unit in the last of the 6 significant digits results.csv keeps (<= 2.8e-6 relative; the
+# 1-process losses themselves moved that much between two pytest sessions), so the tolerance is two such units.
+# Without sync_bn each rank normalises over 4 images instead of 8: measured 32 % on the few-positive box / DFL
+# terms and 5.5 % on the class loss of this 64-pixel toy run, so the check catches a sync that does nothing.
+# (bf16 with sync_bn: 6 % / 0.6 %, bf16 rounding amplified over the steps; hence fp32 here.)
+DDP_RTOL = 2e-5
+
+
+def test_ddp_on_gloo_matches_one_process(synth_manifest, tmp_path):
     import torch.multiprocessing as mp
 
-    with monkeypatch.context() as m:
-        if freeze_bn:
-            m.setattr(torch.nn.BatchNorm2d, "forward", _frozen_bn_forward)
-        train(TrainConfig(**cfg), manifest, root / "one", progress=False)
-    mp.spawn(_ddp_worker, args=(2, _free_port(), cfg, str(manifest), str(root / "two"), freeze_bn), nprocs=2,
-             join=True)
-    return _losses(root / "one"), _losses(root / "two")
-
-
-# Same global batch: 2 ranks see exactly the images and augmentations 1 process sees (EpochSampler, per-item
-# seeds), every rank normalises the loss by the global target sum, DDP averages gradients. So with BatchNorm
-# statistics taken out of the picture the per-epoch losses agree to all 6 digits results.csv keeps (measured:
-# identical). With real train-mode BatchNorm (SyncBatchNorm is CUDA-only) each rank normalises over 4 images
-# instead of 8: measured 2-5 % on the class loss and 4-26 % on the few-positive box / DFL terms of this
-# 64-pixel toy run.
-EXACT_RTOL = 1e-5
-BN_RTOL = {"box": 0.5, "cls": 0.1, "dfl": 0.5}
-
-
-def test_ddp_on_gloo_matches_one_process(synth_manifest, tmp_path, monkeypatch):
     cfg = {**TINY, "plots": False}
-    one, two = _one_and_two(cfg, synth_manifest, tmp_path / "frozen", True, monkeypatch)
+    train(TrainConfig(**cfg), synth_manifest, tmp_path / "one", progress=False)
+    mp.spawn(_ddp_worker, args=(2, _free_port(), {**cfg, "sync_bn": True}, str(synth_manifest),
+                                str(tmp_path / "two")), nprocs=2, join=True)
+    one, two = _losses(tmp_path / "one"), _losses(tmp_path / "two")
     assert len(one) == len(two) == 2
     for a, b in zip(one, two):
         for x, y in zip(a, b):
-            assert abs(x - y) <= EXACT_RTOL * abs(x) + 1e-6, (one, two)
-    one, two = _one_and_two(cfg, synth_manifest, tmp_path / "bn", False, monkeypatch)
-    for a, b in zip(one, two):
-        for (name, tol), x, y in zip(BN_RTOL.items(), a, b):
-            assert abs(x - y) <= tol * abs(x) + 1e-4, (name, one, two)
-    record = json.loads((tmp_path / "bn" / "two" / "run.json").read_text())
+            assert abs(x - y) <= DDP_RTOL * abs(x), (one, two)
+    record = json.loads((tmp_path / "two" / "run.json").read_text())
     assert record["execution"]["world_size"] == 2
+    # load_model's load_state_dict is strict: raw weights trained as SyncBatchNorm2d keep BatchNorm2d's keys
+    for ema in (True, False):
+        model, _ = load_model(tmp_path / "two" / "last.pt", ema=ema)
+        assert model(torch.zeros(1, 3, 64, 64)).shape[1] == 4 + 4
