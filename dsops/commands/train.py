@@ -39,6 +39,7 @@ def add_arguments(p) -> None:
     p.add_argument("--max-train-images", type=int, dest="max_train_images")
     p.add_argument("--subset", choices=["custom", "generalization"])
     p.add_argument("--close-mosaic", type=int, dest="close_mosaic")
+    p.add_argument("--weights", help="initialise from this checkpoint's weights (fine-tuning; same model and classes)")
     p.add_argument("--cache", action="store_true", default=None, help="keep decoded images in RAM")
     p.add_argument("--compile", action="store_true", default=None,
                    help="torch.compile the train step (~20%% faster on CPU after a compile of minutes)")
@@ -47,7 +48,7 @@ def add_arguments(p) -> None:
 
 
 OVERRIDES = ("model", "scale", "imgsz", "epochs", "batch", "lr0", "workers", "device", "threads", "precision", "augment", "seed",
-             "max_train_images", "subset", "close_mosaic", "cache", "compile")
+             "max_train_images", "subset", "close_mosaic", "cache", "compile", "weights")
 
 
 def run(args) -> int:

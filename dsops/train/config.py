@@ -14,6 +14,7 @@ class TrainConfig:
     # model and data
     model: str = "adg-yolo"
     scale: str | None = None
+    weights: str | None = None         # start from this checkpoint's EMA weights (fine-tuning); same network
     imgsz: int = 640
     train_split: str = "train"
     val_split: str = "val"

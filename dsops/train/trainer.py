@@ -90,6 +90,7 @@ class Trainer:
             raise UsageError("run folder already holds a run", file=str(self.run_dir),
                              fix="pass --resume to continue it, or choose a new --out folder")
         self.cfg, self.progress = cfg, progress
+        self.weights_from = None
         self.device = resolve_device(cfg.device)
         self.dist = D.init_distributed(self.device)
         if self.dist.enabled and self.device.type == "cuda":
@@ -137,6 +138,8 @@ class Trainer:
 
         cfg = self.cfg
         model = build_model(cfg.model, nc=len(self.names), scale=cfg.scale).to(self.device)
+        if cfg.weights and self.resume_ckpt is None:
+            self._load_weights(model, Path(cfg.weights))
         if self.channels_last:
             model = model.to(memory_format=torch.channels_last)
         self.model_config = model.config.to_dict()
@@ -161,6 +164,16 @@ class Trainer:
         self.scaler = torch.amp.GradScaler("cuda", enabled=self.precision == "fp16")
         self.loss_fn = DetectionLoss(len(self.names), unwrap(self.model).stride.tolist(), unwrap(self.model).reg_max,
                                      LossGains(cfg.box, cfg.cls, cfg.dfl), topk=cfg.topk).to(self.device)
+
+    def _load_weights(self, model: nn.Module, path: Path) -> None:
+        ckpt = read_checkpoint(path)
+        if ckpt["model_config"] != model.config.to_dict() or list(ckpt["names"]) != self.names:
+            raise UsageError(f"weights are a {ckpt['model_config'].get('name')} for classes {ckpt['names']}, this run "
+                             f"trains a {model.config.name} for {self.names}", file=str(path),
+                             fix="fine-tune from a checkpoint of the same model and class list")
+        model.load_state_dict(ckpt["model"])
+        self.weights_from = {"path": str(path.resolve()), "epoch": int(ckpt["epoch"]),
+                             "manifest_sha256": ckpt["run"]["manifest_sha256"]}
 
     def _restore(self, ckpt: dict) -> None:
         unwrap(self.model).load_state_dict(ckpt["train_model"])
@@ -326,6 +339,7 @@ class Trainer:
             "seed": self.cfg.seed, "versions": package_versions(), "code": code_version(),
             "started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
             "resumed_from_epoch": self.start_epoch if self.resume_ckpt is not None else None,
+            "weights_from": self.weights_from,
         }
         atomic_write_json(self.run_dir / "run.json", record)
         atomic_write_text(self.run_dir / "augment.yaml", yaml.safe_dump(self.pipeline.to_dict(), sort_keys=False))

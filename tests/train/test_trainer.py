@@ -152,3 +152,22 @@ def test_ddp_on_gloo_matches_one_process(synth_manifest, tmp_path):
     for ema in (True, False):
         model, _ = load_model(tmp_path / "two" / "last.pt", ema=ema)
         assert model(torch.zeros(1, 3, 64, 64)).shape[1] == 4 + 4
+
+
+def test_fine_tuning_starts_from_the_checkpoint_weights(synth_manifest, tmp_path):
+    from dsops.core.errors import UsageError
+
+    cfg = {**TINY, "epochs": 1, "plots": False}
+    train(TrainConfig(**{**cfg, "epochs": 3}), synth_manifest, tmp_path / "base", progress=False)
+    tuned = Trainer(TrainConfig(**{**cfg, "weights": str(tmp_path / "base" / "last.pt")}), synth_manifest,
+                    tmp_path / "tuned", progress=False)
+    base = read_checkpoint(tmp_path / "base" / "last.pt")["model"]
+    for name, t in tuned.model.state_dict().items():  # the EMA weights, not a fresh initialisation
+        assert torch.equal(t, base[name]), name
+    tuned.fit()
+    record = json.loads((tmp_path / "tuned" / "run.json").read_text())
+    assert record["weights_from"]["epoch"] == 2
+    validate(record, "train-run")
+    with pytest.raises(UsageError, match="same model and class list"):
+        Trainer(TrainConfig(**{**cfg, "model": "adg-yolo", "weights": str(tmp_path / "base" / "last.pt")}),
+                synth_manifest, tmp_path / "wrong", progress=False)
