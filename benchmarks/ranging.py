@@ -16,12 +16,10 @@ drone first fits in 90 % of the frame width; the covered range is printed). Meas
                  through the shared letterbox + post-processing
 The paper reports 4.18 % (0.5-5 m) and 2.40 % (2-50 m).
 
-A detector for the model-* columns must see drones from ~8 px to ~600 px wide after the letterbox (1920x1080
-frames shrink 3x at imgsz 640). A recipe on synthetic data (widths 14-400 px on 640x360 frames):
-    dsops synth data/rng --config synth.yaml      # synth.yaml: {num_images: 3000, image_size: [640, 360],
-                                                  #              width_px: [14, 400], formats: [voc], seed: 42}
-    dsops ingest data/rng/annotations --format voc --images data/rng/images --subset custom -o data/rng.jsonl
-    (split it), dsops train data/rng-split.jsonl --out runs/rng --imgsz 640, then --model runs/rng/best.pt
+A detector for the model-* columns must see drones from ~17 px to ~580 px wide after the letterbox (1920x1080
+frames shrink 3x at imgsz 640). The one measured in the issue note is ADG-YOLO trained at 640 on 2400 renders of
+this camera, in two phases (6 epochs, then 5 at a lower lr; ~85 min on 2 CPU cores): the exact commands are in
+the headers of pipelines/train/ranging-synth640.yaml and ranging-synth640-ft.yaml.
 """
 from __future__ import annotations
 
