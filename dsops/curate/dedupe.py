@@ -16,6 +16,7 @@ from typing import Callable, Iterable
 
 import numpy as np
 
+from dsops.core.cpus import usable_cores
 from dsops.core.errors import DataError
 from dsops.core.manifest import Manifest
 from dsops.core.types import Sample
@@ -115,7 +116,7 @@ def verify_candidates(manifest: Manifest, candidates: list[NearPair], min_inlier
     todo = [p for p in candidates if cache.pair_key(samples[p.a].sha256, samples[p.b].sha256) not in cache.pairs]
     needed = sorted({i for p in todo for i in (p.a, p.b)})
     # OpenCV releases the GIL in decoding, ORB and matching: threads use every core, in a fixed result order.
-    with ThreadPoolExecutor(max_workers=phash.workers()) as pool:
+    with ThreadPoolExecutor(max_workers=usable_cores()) as pool:
         feats = dict(zip(needed, pool.map(features, needed)))
 
         def run_check(p: NearPair) -> verify.Check:

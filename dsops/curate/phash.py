@@ -20,6 +20,7 @@ from typing import Callable, Iterable, Sequence
 
 import numpy as np
 
+from dsops.core.cpus import usable_cores
 from dsops.core.errors import DataError
 from dsops.core.io import atomic_write_json
 
@@ -124,11 +125,6 @@ class DedupeCache:
         self.dirty = False
 
 
-def workers() -> int:
-    """Threads for image work: the cores this process may use."""
-    return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1))
-
-
 def hash_images(items: Sequence[tuple[str, Path]], cache: DedupeCache | None = None,
                 progress: Callable[[Iterable], Iterable] | None = None) -> np.ndarray:
     """(N, len(WINDOWS)) uint64 for ``items`` = [(sha256, path)]; each distinct sha256 is hashed once."""
@@ -143,7 +139,7 @@ def hash_images(items: Sequence[tuple[str, Path]], cache: DedupeCache | None = N
             todo.setdefault(sha, []).append(i)
     jobs = list(todo.items())
     # OpenCV releases the GIL while decoding and resizing, so threads use every core (and need no fork).
-    with ThreadPoolExecutor(max_workers=workers()) as pool:
+    with ThreadPoolExecutor(max_workers=usable_cores()) as pool:
         results = pool.map(lambda job: hash_file(items[job[1][0]][1]), jobs)
         for (sha, rows), h in zip(jobs, progress(results, total=len(jobs), desc="perceptual hashes")
                                   if progress else results):

@@ -6,7 +6,6 @@ loader workers or DDP ranks produced it, and a resumed run sees exactly the data
 """
 from __future__ import annotations
 
-import os
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
@@ -15,6 +14,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
+from dsops.core.cpus import usable_cores
 from dsops.core.errors import DataError
 from dsops.core.manifest import Manifest
 from dsops.core.types import Sample
@@ -102,7 +102,7 @@ class DetectionDataset(Dataset):
         if self._cache is None:
             return 0
         todo = [i for i, c in enumerate(self._cache) if c is None]
-        with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
+        with ThreadPoolExecutor(max_workers=usable_cores()) as pool:
             it = pool.map(self.load, todo)
             if progress:
                 from tqdm import tqdm
