@@ -184,6 +184,7 @@ class Trainer:
         self.loader.generator.set_state(ckpt["rng"]["loader"])
         set_rng_state(ckpt["rng"])
         self.start_epoch = int(ckpt["epoch"]) + 1
+        self.weights_from = ckpt["run"].get("weights_from")  # run.json is rewritten: keep where the run began
         self.best_fitness = float(ckpt["best_fitness"])
         self.rows = [r for r in read_results(self.run_dir / "results.csv") if r["epoch"] <= ckpt["epoch"]]
         record = self.run_dir / "run.json"
@@ -316,7 +317,8 @@ class Trainer:
 
     def record_summary(self) -> dict:
         return {"manifest_sha256": self.manifest.content_hash(), "precision": self.precision,
-                "channels_last": self.channels_last, "device": str(self.device), "world_size": self.dist.world}
+                "channels_last": self.channels_last, "device": str(self.device), "world_size": self.dist.world,
+                "weights_from": self.weights_from}
 
     def _write_record(self) -> None:
         import yaml

@@ -168,6 +168,8 @@ def test_fine_tuning_starts_from_the_checkpoint_weights(synth_manifest, tmp_path
     record = json.loads((tmp_path / "tuned" / "run.json").read_text())
     assert record["weights_from"]["epoch"] == 2
     validate(record, "train-run")
+    resumed = Trainer(TrainConfig(**cfg), synth_manifest, tmp_path / "tuned", resume=True, progress=False)
+    assert resumed.weights_from == record["weights_from"]  # a resume rewrites run.json and must keep the origin
     with pytest.raises(UsageError, match="same model and class list"):
         Trainer(TrainConfig(**{**cfg, "model": "adg-yolo", "weights": str(tmp_path / "base" / "last.pt")}),
                 synth_manifest, tmp_path / "wrong", progress=False)
