@@ -51,6 +51,14 @@ def add_arguments(p) -> None:
                                                      "the flags above override it")
     p.add_argument("--size-velocity", action="store_true",
                    help="EKF extension: constant-velocity box size (less range lag for approaching drones)")
+    p.add_argument("--refine", action="store_true",
+                   help="re-detect each small target on a zoomed crop around it (finer boxes, so better distances "
+                        "far away; one more inference per target, at most --refine-max-targets)")
+    p.add_argument("--refine-fill", type=float, default=0.3,
+                   help="the box's share of the crop side (default 0.3)")
+    p.add_argument("--refine-max-zoom", type=float, default=2.0,
+                   help="most upsampling of a crop into the network input (default 2)")
+    p.add_argument("--refine-max-targets", type=int, default=4, help="refined targets per frame (default 4)")
     p.add_argument("--fps", type=float, default=30.0, help="frame rate of a folder of images (default 30)")
     p.add_argument("--out", help="detections file: .jsonl (default) or .csv")
     p.add_argument("--save-video", help="annotated mp4 (mp4v) of the frames")
@@ -69,6 +77,7 @@ def run(args) -> int:
 
     from dsops.deploy.camera import get_camera
     from dsops.deploy.detect import DetectConfig, RecordWriter, annotate, detect_stream, open_source
+    from dsops.deploy.refine import RefineConfig
     from dsops.deploy.runtime import load_backend
     from dsops.deploy.tracker import TrackerConfig
 
@@ -82,7 +91,9 @@ def run(args) -> int:
                       max_misses=args.max_misses if args.max_misses is not None else tracker.max_misses,
                       ekf=replace(tracker.ekf, size_velocity=True) if args.size_velocity else tracker.ekf)
     cfg = DetectConfig(conf=args.conf, iou=args.iou, track=not args.no_track, tracker=tracker,
-                       camera=camera, widths=parse_widths(args.width))
+                       camera=camera, widths=parse_widths(args.width),
+                       refine=RefineConfig(enabled=args.refine, fill=args.refine_fill, max_zoom=args.refine_max_zoom,
+                                           max_targets=args.refine_max_targets))
     backend = load_backend(args.model, args.imgsz)  # after every cheap check: loading a model takes seconds
     src = open_source(args.source, fps=args.fps)
     frames = src.frames if args.max_frames is None else itertools.islice(src.frames, args.max_frames)

@@ -22,6 +22,7 @@ import numpy as np
 from dsops.core.errors import UsageError
 from dsops.deploy.camera import Camera
 from dsops.deploy.ranging import Ranger
+from dsops.deploy.refine import RefineConfig, refine
 from dsops.deploy.tracker import Tracker, TrackerConfig
 
 IMAGE_EXTS = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp")
@@ -119,11 +120,12 @@ class DetectConfig:
     tracker: TrackerConfig = field(default_factory=TrackerConfig)
     camera: Camera | None = None          # None: no distances
     widths: dict = field(default_factory=dict)  # per-class width overrides, metres (None = unknown)
+    refine: RefineConfig = field(default_factory=RefineConfig)  # zoomed re-detection of small targets
 
     def to_dict(self) -> dict:
         return {"conf": self.conf, "iou": self.iou, "max_det": self.max_det, "track": self.track,
                 "tracker": self.tracker.to_dict(), "camera": self.camera.to_dict() if self.camera else None,
-                "widths": dict(self.widths)}
+                "widths": dict(self.widths), "refine": self.refine.to_dict()}
 
 
 @dataclass(frozen=True)
@@ -173,6 +175,7 @@ def detect_stream(frames, backend, cfg: DetectConfig) -> Iterator[FrameRecord]:
             cam = cfg.camera if (w, h) == (cfg.camera.width, cfg.camera.height) else cfg.camera.scaled_to(w, h)
             ranger = Ranger(cam, names, cfg.widths)
         dets = backend.detect(fr.rgb, conf=cfg.conf, iou=cfg.iou, max_det=cfg.max_det)
+        dets = refine(fr.rgb, dets, backend, cfg.refine, conf=cfg.conf, iou=cfg.iou)
         objs = []
         if tracker is not None:
             for o in tracker.update(fr.time_s, dets.xyxy, dets.cls, dets.conf):

@@ -139,12 +139,13 @@ def test_cli_detect_with_onnx(axial_clip, tiny_onnx, tmp_path, capsys):
     rc = main(["detect", str(axial_clip / "images"), "--model", str(tiny_onnx), "--camera", "synth",
                "--conf", "0.0", "--max-frames", "6", "--out", str(tmp_path / "d.jsonl"),
                "--save-images", str(tmp_path / "vis"), "--save-video", str(tmp_path / "vis.mp4"), "--n-init", "1",
-               "--tracker", str(tracker), "--json"])
+               "--tracker", str(tracker), "--refine", "--refine-fill", "0.25", "--json"])
     assert rc == 0
     doc = json.loads(capsys.readouterr().out)
     assert doc["frames"] == 6 and doc["backend"] == "onnx"
     tc = doc["config"]["tracker"]
     assert (tc["match"], tc["n_init"], tc["ekf"]["q_acc"], tc["ekf"]["size_velocity"]) == ("iou", 1, 3.0, True)
+    assert (doc["config"]["refine"]["enabled"], doc["config"]["refine"]["fill"]) == (True, 0.25)
     docs = read_records(tmp_path / "d.jsonl")
     assert len(docs) == 6 and all(o["track_id"] is not None for d in docs for o in d["objects"])
     assert len(list((tmp_path / "vis").iterdir())) == 6
