@@ -1,7 +1,8 @@
 """Monocular ranging on synthetic renders with the `synth` camera (1920x1080, 2.9 um pitch), as in the paper's
 Table 9: mean relative error |d_real - d_mea| / d_real per range and lens.
 
-    .venv/bin/python benchmarks/ranging.py [--model runs/x/best.pt|model.onnx] [--speed-scale 1] [--json out.json]
+    .venv/bin/python benchmarks/ranging.py [--model runs/x/best.pt|model.onnx] [--refine] [--calibrate 8]
+                                           [--speed-scale 1] [--json out.json]
 
 Settings: drone2 (0.15 m) flown along the optical axis at 0.5-5 m (1 m/s) behind a 12 mm lens; drone1 (0.62 m)
 at 2-50 m (5 m/s) behind 12, 16, 25, 35 and 50 mm lenses, filmed at 30 fps (the near end starts where the
@@ -14,6 +15,10 @@ drone first fits in 90 % of the frame width; the covered range is printed). Meas
                  EKF with the size-velocity extension
   model-*        with --model: the detector's boxes (raw, EKF, EKF + size velocity), frames rendered and run
                  through the shared letterbox + post-processing
+  zoom-*         with --model and --refine: the same detector, each box re-detected on a zoomed crop around
+                 it (dsops.deploy.refine, `dsops detect --refine`)
+  *-cal          with --calibrate N: the EKF + size-velocity boxes ranged with f/s fitted by `dsops range
+                 calibrate` from N frames of another flight (other background, other seed) at known distances
 The paper reports 4.18 % (0.5-5 m) and 2.40 % (2-50 m).
 
 A detector for the model-* columns must see drones from ~17 px to ~580 px wide after the letterbox (1920x1080
@@ -39,7 +44,8 @@ from dsops.deploy.camera import PROFILES  # noqa: E402
 from dsops.deploy.classes import CLASS_WIDTHS  # noqa: E402
 from dsops.deploy.ekf import EKFConfig  # noqa: E402
 from dsops.deploy.metrics import match_truth, mean_relative_error  # noqa: E402
-from dsops.deploy.ranging import Ranger  # noqa: E402
+from dsops.deploy.ranging import Measurement, Ranger, calibrate  # noqa: E402
+from dsops.deploy.refine import RefineConfig, refine  # noqa: E402
 from dsops.deploy.simulate import noisy  # noqa: E402
 from dsops.deploy.tracker import Tracker, TrackerConfig  # noqa: E402
 from dsops.synth import SequenceConfig, SynthConfig  # noqa: E402
@@ -51,10 +57,10 @@ SETTINGS = [("0.5-5 m", "drone2", 12.0, 0.5, 5.0)] + [("2-50 m", "drone1", f, 2.
 SPEED = {"0.5-5 m": 1.0, "2-50 m": 5.0}  # m/s along the axis: a walking-pace approach, a cruising drone
 
 
-def clip(cls, focal, d0, d1, speed, fps, seed, yaw=False, render=True):
+def clip(cls, focal, d0, d1, speed, fps, seed, yaw=False, render=True, frames=None):
     cam = PROFILES["synth"].with_lens(focal)
     d0 = max(d0, CLASS_WIDTHS[cls] * cam.focal_px / (0.9 * cam.width))  # the drone must fit in the frame
-    frames = max(2, int(round((d1 - d0) / speed * fps)) + 1)
+    frames = frames or max(2, int(round((d1 - d0) / speed * fps)) + 1)
     seq = SequenceConfig(clips=1, frames=frames, fps=fps, trajectory="axial", d0=d0, d1=d1, cls=cls)
     cfg = SynthConfig(camera=cam, classes=NAMES, pose="random" if yaw else "fixed", elevation_deg=(10.0, 10.0),
                       roll_deg=0.0, sequence=seq, seed=seed, noise_max=3.0)
@@ -75,6 +81,26 @@ def track_widths(times, boxes, ekf: EKFConfig):
     return est
 
 
+def pick(dets, cls_id, truth_xyxy):
+    """The detection of class ``cls_id`` that matches the true box (IoU >= 0.3), or None."""
+    keep = [i for i in range(len(dets)) if int(dets.cls[i]) == cls_id]
+    pairs = match_truth(np.array([truth_xyxy]), dets.xyxy[keep], iou_min=0.3)
+    return dets.xyxy[keep][pairs[0][1]] if pairs else None
+
+
+def calibration_boxes(backend, zoom, cls, focal, d0, d1, n, seed, conf, cls_id):
+    """A separate 'tape-measured' flight: n frames evenly spaced over the range, another background and drone
+    instance (seed); per variant a list of (true distance, detected box or None)."""
+    _, _, frames = clip(cls, focal, d0, d1, 1.0, 30.0, seed=seed, frames=n)
+    out = {"model": [], "zoom": []}
+    for _, img, o in frames:
+        d = backend.detect(img, conf=conf)
+        out["model"].append((o.distance_m, pick(d, cls_id, o.box.xyxy)))
+        if zoom is not None:
+            out["zoom"].append((o.distance_m, pick(refine(img, d, backend, zoom, conf=conf), cls_id, o.box.xyxy)))
+    return out
+
+
 def errors(ranger, cls_id, real, boxes):
     pairs = [(d, ranger.measure(b, cls_id).distance_m) for d, b in zip(real, boxes) if b is not None]
     return mean_relative_error(*zip(*pairs)) if pairs else float("nan"), len(pairs)
@@ -88,6 +114,12 @@ def main(argv=None) -> int:
     ap.add_argument("--model", help="detector (.pt or .onnx) for the model-* columns")
     ap.add_argument("--imgsz", type=int, help="detector input size (default: the model's)")
     ap.add_argument("--conf", type=float, default=0.25)
+    ap.add_argument("--refine", action="store_true", help="also the zoom-* columns (one more inference a frame)")
+    ap.add_argument("--refine-fill", type=float, default=RefineConfig.fill)
+    ap.add_argument("--refine-max-zoom", type=float, default=RefineConfig.max_zoom)
+    ap.add_argument("--calibrate", type=int, default=0, metavar="N",
+                    help="also the *-cal columns: per lens, f/s fitted (dsops range calibrate) from N frames of a "
+                         "separate flight at known distances, measured by the same detector (0: off)")
     ap.add_argument("--json", help="also write the results here")
     args = ap.parse_args(argv)
     backend = None
@@ -95,6 +127,7 @@ def main(argv=None) -> int:
         from dsops.deploy.runtime import load_backend
 
         backend = load_backend(args.model, args.imgsz)
+    zoom = RefineConfig(enabled=True, fill=args.refine_fill, max_zoom=args.refine_max_zoom) if args.refine else None
     rows = []
     t0 = time.perf_counter()
     for k, (rng_name, cls, focal, d0, d1) in enumerate(SETTINGS):
@@ -120,22 +153,46 @@ def main(argv=None) -> int:
         if backend is not None and cls not in backend.names:
             print(f"note: the model has no class {cls!r} (its classes: {backend.names}): no model columns for "
                   f"{rng_name} at {focal:g} mm")
-            r.update({"model-raw": float("nan"), "model-hits": 0, "model-ekf": float("nan"),
-                      "model-ekf-sv": float("nan")})
+            for name in ("model", "zoom"):
+                r.update({f"{name}-raw": float("nan"), f"{name}-hits": 0, f"{name}-ekf": float("nan"),
+                          f"{name}-ekf-sv": float("nan"), f"{name}-cal": float("nan")})
         elif backend is not None:
             model_cid = list(backend.names).index(cls)
-            det = []
+            det, det_zoom = [], []
             for (_, img, o) in frames:
                 d = backend.detect(img, conf=args.conf)
-                keep = [i for i in range(len(d)) if int(d.cls[i]) == model_cid]
-                pairs = match_truth(np.array([o.box.xyxy]), d.xyxy[keep], iou_min=0.3)
-                det.append(d.xyxy[keep][pairs[0][1]] if pairs else None)
-            r["model-raw"], r["model-hits"] = errors(ranger, cid, real, det)
-            r["model-ekf"], _ = errors(ranger, cid, real, track_widths(times, det, EKFConfig()))
-            r["model-ekf-sv"], _ = errors(ranger, cid, real, track_widths(times, det, EKFConfig(size_velocity=True)))
+                det.append(pick(d, model_cid, o.box.xyxy))
+                if zoom is not None:
+                    det_zoom.append(pick(refine(img, d, backend, zoom, conf=args.conf), model_cid, o.box.xyxy))
+            variants = [("model", det)] + ([("zoom", det_zoom)] if zoom is not None else [])
+            if args.calibrate:
+                cal = calibration_boxes(backend, zoom, cls, focal, d0, d1, args.calibrate, seed=1000 + k,
+                                        conf=args.conf, cls_id=model_cid)
+            for name, boxes in variants:
+                r[f"{name}-raw"], r[f"{name}-hits"] = errors(ranger, cid, real, boxes)
+                r[f"{name}-ekf"], _ = errors(ranger, cid, real, track_widths(times, boxes, EKFConfig()))
+                sv = track_widths(times, boxes, EKFConfig(size_velocity=True))
+                r[f"{name}-ekf-sv"], _ = errors(ranger, cid, real, sv)
+                if args.calibrate:
+                    ms = [Measurement(cls, float(b[2] - b[0]), d) for d, b in cal[name] if b is not None]
+                    if len(ms) < 2:
+                        print(f"note: {name} found the drone in {len(ms)} of {args.calibrate} calibration frames at "
+                              f"{focal:g} mm: no {name}-cal value")
+                        r[f"{name}-cal"] = float("nan")
+                        continue
+                    cam_cal, rep = calibrate(ms, cam)
+                    r[f"{name}-cal"], _ = errors(Ranger(cam_cal, NAMES), cid, real, sv)
+                    r[f"{name}-cal-focal"] = rep["calibrated_focal_px"] / cam.focal_px
+            # per frame: true distance and box width, then each variant's raw box width (None = missed)
+            r["widths"] = [[float(dr), float(t[2] - t[0])] + [None if b[i] is None else float(b[i][2] - b[i][0])
+                                                               for _, b in variants]
+                           for i, (dr, t) in enumerate(zip(real, truth))]
         rows.append(r)
     cols = ["truth", "labelimg", "yaw", "sim-raw", "sim-ekf", "sim-ekf-sv"] + \
-           (["model-raw", "model-ekf", "model-ekf-sv"] if backend else [])
+           (["model-raw", "model-ekf", "model-ekf-sv"] if backend else []) + \
+           (["zoom-raw", "zoom-ekf", "zoom-ekf-sv"] if backend and zoom else [])
+    if backend and args.calibrate:
+        cols += ["model-cal"] + (["zoom-cal"] if zoom else [])
     print(f"ranging benchmark: mean relative error |d_real - d_mea| / d_real at {args.fps:g} fps, flights at "
           f"{SPEED['0.5-5 m'] * args.speed_scale:g} m/s (0.5-5 m) and {SPEED['2-50 m'] * args.speed_scale:g} m/s "
           f"(2-50 m); load average {os.getloadavg()[0]:.1f}")
@@ -144,6 +201,8 @@ def main(argv=None) -> int:
     for r in rows:
         cells = " ".join(f"{100 * r[c]:10.2f}%" for c in cols)
         hits = f"  {r['model-hits']:3d}/{r['frames']}" if backend else ""
+        if zoom is not None:
+            hits += f" {r['zoom-hits']:3d}"
         print(f"{r['range']:8s} {r['focal_mm']:4.0f}mm {r['d0']:5.2f}-{r['d1']:<5.0f}m {cells}{hits}"
               f"   {100 * PAPER[r['range']]:.2f}%")
     summary = {}
