@@ -158,12 +158,18 @@ def main(argv=None) -> int:
                           f"{name}-ekf-sv": float("nan"), f"{name}-cal": float("nan")})
         elif backend is not None:
             model_cid = list(backend.names).index(cls)
-            det, det_zoom = [], []
+            det, det_zoom, spent = [], [], {"model": 0.0, "zoom": 0.0}
             for (_, img, o) in frames:
+                t1 = time.perf_counter()
                 d = backend.detect(img, conf=args.conf)
+                t2 = time.perf_counter()
                 det.append(pick(d, model_cid, o.box.xyxy))
+                spent["model"] += t2 - t1
                 if zoom is not None:
-                    det_zoom.append(pick(refine(img, d, backend, zoom, conf=args.conf), model_cid, o.box.xyxy))
+                    dz = refine(img, d, backend, zoom, conf=args.conf)
+                    spent["zoom"] += time.perf_counter() - t1
+                    det_zoom.append(pick(dz, model_cid, o.box.xyxy))
+            r.update({f"{k}-ms": 1e3 * v / len(frames) for k, v in spent.items()})
             variants = [("model", det)] + ([("zoom", det_zoom)] if zoom is not None else [])
             if args.calibrate:
                 cal = calibration_boxes(backend, zoom, cls, focal, d0, d1, args.calibrate, seed=1000 + k,
@@ -212,6 +218,10 @@ def main(argv=None) -> int:
                          else float("nan") for c in cols}
         print(f"{name:8s} {'mean':>5s} {'':>12s} " + " ".join(f"{100 * summary[name][c]:10.2f}%" for c in cols) +
               ("        " if backend else "") + f"   {100 * PAPER[name]:.2f}%")
+    if backend is not None:
+        ms = {k: np.mean([r[f"{k}-ms"] for r in rows if f"{k}-ms" in r]) for k in ("model", "zoom")}
+        print(f"detector time per frame ({backend.kind}, {os.environ.get('OMP_NUM_THREADS', 'all')} threads): "
+              f"{ms['model']:.1f} ms" + (f"; with zoom refinement {ms['zoom']:.1f} ms" if zoom else ""))
     print(f"({time.perf_counter() - t0:.1f} s)")
     if args.json:
         Path(args.json).write_text(json.dumps({"rows": rows, "summary": summary, "paper": PAPER}, indent=2))
