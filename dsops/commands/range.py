@@ -9,7 +9,8 @@ HELP = "monocular ranging: calibrate f/s from frames at known distances, or esti
 DESCRIPTION = """D = W * f / (p * s): W the class's physical width, f the focal length (mm), s the pixel pitch
 (mm/px), p the box width (px).
 
-  dsops range calibrate --camera cam.yaml --measurements tape.csv [--model best.pt] [--per-class] [--out new.yaml]
+  dsops range calibrate --camera cam.yaml --measurements tape.csv [--model best.pt] [--offset] [--per-class]
+                        [--out new.yaml]
       tape.csv columns: cls,distance_m,width_px  or  image,distance_m[,cls] (boxes detected with --model)
   dsops range estimate --camera synth --cls drone1 --width-px 120
   dsops range classes                                    # the width table and its sources
@@ -23,6 +24,9 @@ def add_arguments(p) -> None:
     c.add_argument("--measurements", required=True, help="CSV or YAML (schemas/range-measurements.schema.json)")
     c.add_argument("--model", help="detector for rows that give an image instead of width_px")
     c.add_argument("--per-class", action="store_true", help="also fit a multiplicative correction per class")
+    c.add_argument("--offset", action="store_true",
+                   help="also fit a constant pixel offset of the box width (a detector whose boxes are a few pixels "
+                        "too tight or too loose); needs frames near and far")
     c.add_argument("--width", action="append", metavar="CLASS=M", help="physical width override (repeatable)")
     c.add_argument("--out", help="where to write the calibrated profile (default: overwrite --camera if a file)")
     add_json_flag(c)
@@ -118,7 +122,7 @@ def run(args) -> int:
         return 0 if res.distance_m is not None else 1
     rows = _read_rows(args.measurements)
     ms = _measurements(rows, Path(args.measurements).parent, args.model)
-    new, rep = calibrate(ms, camera, class_widths(widths), per_class=args.per_class)
+    new, rep = calibrate(ms, camera, class_widths(widths), per_class=args.per_class, offset=args.offset)
     out = args.out or (None if args.camera in PROFILES else args.camera)
     if out is None:
         raise UsageError(f"--camera {args.camera!r} is a built-in profile",
@@ -127,7 +131,8 @@ def run(args) -> int:
     rep["out"] = str(out)
     corr = ", ".join(f"{k} x{v:.4f}" for k, v in rep["class_correction"].items())
     emit(args, rep, f"f/s {rep['nominal_focal_px']:.1f} -> {rep['calibrated_focal_px']:.1f} px from "
-                    f"{rep['measurements']} frames ({rep['skipped']} skipped); mean relative error "
+                    f"{rep['measurements']} frames ({rep['skipped']} skipped)"
+                    + (f", box widths {rep['width_offset_px']:+.2f} px" if args.offset else "") + "; mean relative error "
                     f"{100 * rep['mean_rel_error_before']:.2f} % -> {100 * rep['mean_rel_error_after']:.2f} %"
                     + (f"; per-class: {corr}" if corr else "") + f"; wrote {out}")
     return 0

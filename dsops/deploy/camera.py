@@ -34,6 +34,9 @@ class Camera:
     # Set by `dsops range calibrate`: the fitted effective f/s in pixels (replaces focal_mm / pixel pitch).
     calibrated_focal_px: float | None = None
     class_correction: dict[str, float] = field(default_factory=dict)  # per-class multiplicative distance fix
+    # Set by `dsops range calibrate --offset`: pixels added to every measured box width before ranging, for a
+    # detector that draws boxes a constant few pixels too tight (> 0) or too loose (< 0) at this resolution.
+    width_offset_px: float = 0.0
 
     def __post_init__(self):
         if self.focal_mm <= 0 or self.pixel_um <= 0 or self.width <= 0 or self.height <= 0:
@@ -57,7 +60,8 @@ class Camera:
         return self.width / 2.0, self.height / 2.0
 
     def with_lens(self, focal_mm: float) -> "Camera":
-        return replace(self, focal_mm=float(focal_mm), name=f"{self.name}-{focal_mm:g}mm", calibrated_focal_px=None)
+        return replace(self, focal_mm=float(focal_mm), name=f"{self.name}-{focal_mm:g}mm", calibrated_focal_px=None,
+                       width_offset_px=0.0)
 
     def with_size(self, width: int, height: int) -> "Camera":
         return replace(self, width=int(width), height=int(height))
@@ -74,12 +78,15 @@ class Camera:
             (fx, _, cx), (_, fy, cy), _ = self.K
             K = ((fx * sx, 0.0, (cx + 0.5) * sx - 0.5), (0.0, fy * sy, (cy + 0.5) * sy - 0.5), (0.0, 0.0, 1.0))
         return replace(self, width=int(width), height=int(height), pixel_um=self.pixel_um / sx, K=K,
-                       calibrated_focal_px=self.calibrated_focal_px * sx if self.calibrated_focal_px else None)
+                       calibrated_focal_px=self.calibrated_focal_px * sx if self.calibrated_focal_px else None,
+                       width_offset_px=self.width_offset_px * sx)
 
     def to_dict(self) -> dict:
         d = asdict(self)
         d["K"] = [list(r) for r in self.K] if self.K is not None else None
         d["dist"] = list(self.dist) if self.dist is not None else None
+        if not d["width_offset_px"]:
+            del d["width_offset_px"]
         return {k: v for k, v in d.items() if v is not None and v != {}}
 
     @classmethod

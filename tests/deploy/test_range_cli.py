@@ -22,6 +22,13 @@ def test_calibrate_from_csv_widths_and_from_synth_images(tmp_path, capsys):
     rep = json.loads(capsys.readouterr().out)
     assert rep["skipped"] == 1 and rep["mean_rel_error_after"] < 1e-3 < 0.05 < rep["mean_rel_error_before"]
     assert get_camera(cam_path).focal_px == pytest.approx(f, rel=1e-3)  # written in place
+    # --offset fits the boxes' constant under-sizing too
+    rows = ["cls,distance_m,width_px"] + [f"drone1,{d},{0.62 * f / d - 2.0:.4f}" for d in (3, 6, 12, 24)]
+    (tmp_path / "tight.csv").write_text("\n".join(rows) + "\n")
+    assert main(["range", "calibrate", "--camera", str(cam_path), "--measurements", str(tmp_path / "tight.csv"),
+                 "--offset", "--out", str(tmp_path / "tight.yaml"), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["width_offset_px"] == pytest.approx(2.0, abs=1e-3)
+    assert get_camera(tmp_path / "tight.yaml").width_offset_px == pytest.approx(2.0, abs=1e-3)
     # a built-in profile is never overwritten
     assert main(["range", "calibrate", "--camera", "synth", "--measurements", str(tmp_path / "tape.csv")]) == 2
     # a bad row names the file and line

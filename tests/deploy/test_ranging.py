@@ -78,6 +78,27 @@ def test_calibration_recovers_a_wrong_focal_length(tmp_path):
         calibrate(ms[-2:], wrong)
 
 
+def test_calibration_with_offset_recovers_boxes_drawn_too_tight(tmp_path):
+    true_f = CAM.focal_px
+    wrong = CAM.with_lens(13.0)
+    # a detector whose boxes are 3 px too narrow at every size: f/s alone cannot absorb it over 5-50 m
+    ms = [Measurement("drone1", 0.62 * true_f / d - 3.0, d) for d in (5.0, 10.0, 20.0, 35.0, 50.0)]
+    plain, rep_plain = calibrate(ms, wrong)
+    cam, rep = calibrate(ms, wrong, offset=True)
+    assert cam.calibrated_focal_px == pytest.approx(true_f, rel=1e-9)
+    assert cam.width_offset_px == pytest.approx(3.0, abs=1e-9) == rep["width_offset_px"]
+    assert rep["mean_rel_error_after"] < 1e-9 and rep_plain["mean_rel_error_after"] > 0.015
+    # the ranger applies it; a resized stream scales it; it survives the profile file
+    assert Ranger(cam, NAMES).measure([0, 0, 0.62 * true_f / 40.0 - 3.0, 10], 0).distance_m == pytest.approx(40.0)
+    assert cam.scaled_to(960, 540).width_offset_px == pytest.approx(1.5)
+    path = tmp_path / "cam.yaml"
+    save_camera(cam, path)
+    assert get_camera(path).width_offset_px == pytest.approx(3.0)
+    assert "width_offset_px" not in plain.to_dict()   # files of profiles without one do not change
+    with pytest.raises(DataError, match="near and far"):
+        calibrate(ms[-2:] + [Measurement("drone1", 0.62 * true_f / 45.0, 45.0)], wrong, offset=True)
+
+
 def test_per_class_correction():
     f = CAM.focal_px
     # drone2's true width is 0.16 m, not the table's 0.15 m: a per-class correction absorbs it
