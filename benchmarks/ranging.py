@@ -18,7 +18,8 @@ drone first fits in 90 % of the frame width; the covered range is printed). Meas
   zoom-*         with --model and --refine: the same detector, each box re-detected on a zoomed crop around
                  it (dsops.deploy.refine, `dsops detect --refine`)
   *-cal          with --calibrate N: the EKF + size-velocity boxes ranged with f/s fitted by `dsops range
-                 calibrate` from N frames of another flight (other background, other seed) at known distances
+                 calibrate` from N frames of another flight (other background, other seed) at known distances;
+                 with --calibrate-offset also a constant box-width offset (`calibrate --offset`)
 The paper reports 4.18 % (0.5-5 m) and 2.40 % (2-50 m).
 
 A detector for the model-* columns must see drones from ~17 px to ~580 px wide after the letterbox (1920x1080
@@ -120,6 +121,8 @@ def main(argv=None) -> int:
     ap.add_argument("--calibrate", type=int, default=0, metavar="N",
                     help="also the *-cal columns: per lens, f/s fitted (dsops range calibrate) from N frames of a "
                          "separate flight at known distances, measured by the same detector (0: off)")
+    ap.add_argument("--calibrate-offset", action="store_true",
+                    help="the *-cal columns fit a box-width offset too (dsops range calibrate --offset)")
     ap.add_argument("--json", help="also write the results here")
     args = ap.parse_args(argv)
     backend = None
@@ -186,9 +189,10 @@ def main(argv=None) -> int:
                               f"{focal:g} mm: no {name}-cal value")
                         r[f"{name}-cal"] = float("nan")
                         continue
-                    cam_cal, rep = calibrate(ms, cam)
+                    cam_cal, rep = calibrate(ms, cam, offset=args.calibrate_offset)
                     r[f"{name}-cal"], _ = errors(Ranger(cam_cal, NAMES), cid, real, sv)
                     r[f"{name}-cal-focal"] = rep["calibrated_focal_px"] / cam.focal_px
+                    r[f"{name}-cal-offset-px"] = rep["width_offset_px"]
             # per frame: true distance and box width, then each variant's raw box width (None = missed)
             r["widths"] = [[float(dr), float(t[2] - t[0])] + [None if b[i] is None else float(b[i][2] - b[i][0])
                                                                for _, b in variants]
@@ -219,6 +223,22 @@ def main(argv=None) -> int:
         print(f"{name:8s} {'mean':>5s} {'':>12s} " + " ".join(f"{100 * summary[name][c]:10.2f}%" for c in cols) +
               ("        " if backend else "") + f"   {100 * PAPER[name]:.2f}%")
     if backend is not None:
+        print("detector box widths against the truth, per flight: mean signed error in px and in % (a bias the "
+              "EKF cannot remove), and RMS %")
+        for r in rows:
+            if "widths" not in r:
+                continue
+            w = r["widths"]
+            cells = []
+            for j, name in enumerate(["model"] + (["zoom"] if zoom else [])):
+                pairs = np.array([(x[1], x[2 + j]) for x in w if x[2 + j] is not None])
+                if not len(pairs):
+                    continue
+                dpx = pairs[:, 1] - pairs[:, 0]
+                rel = dpx / pairs[:, 0]
+                rms = 100 * np.sqrt(np.mean(rel ** 2))
+                cells.append(f"{name} {dpx.mean():+6.2f} px {100 * rel.mean():+6.2f} % rms {rms:5.2f} %")
+            print(f"  {r['range']:8s} {r['focal_mm']:4.0f}mm  " + "   ".join(cells))
         ms = {k: np.mean([r[f"{k}-ms"] for r in rows if f"{k}-ms" in r]) for k in ("model", "zoom")}
         print(f"detector time per frame ({backend.kind}, {os.environ.get('OMP_NUM_THREADS', 'all')} threads): "
               f"{ms['model']:.1f} ms" + (f"; with zoom refinement {ms['zoom']:.1f} ms" if zoom else ""))
