@@ -30,7 +30,8 @@ class RefineConfig:
 
     def __post_init__(self):
         if not 0.05 <= self.fill <= 0.9:
-            raise UsageError(f"refine fill {self.fill} is outside 0.05-0.9", fix="e.g. 0.3: the box fills 30 % of the crop")
+            raise UsageError(f"refine fill {self.fill} is outside 0.05-0.9",
+                             fix="e.g. 0.3: the box fills 30 % of the crop")
         if self.max_zoom <= 0 or self.min_gain < 1 or self.max_targets < 0:
             raise UsageError("refine: max_zoom must be > 0, min_gain >= 1, max_targets >= 0")
 
