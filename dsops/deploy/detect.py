@@ -175,7 +175,9 @@ def detect_stream(frames, backend, cfg: DetectConfig) -> Iterator[FrameRecord]:
             cam = cfg.camera if (w, h) == (cfg.camera.width, cfg.camera.height) else cfg.camera.scaled_to(w, h)
             ranger = Ranger(cam, names, cfg.widths)
         dets = backend.detect(fr.rgb, conf=cfg.conf, iou=cfg.iou, max_det=cfg.max_det)
-        dets = refine(fr.rgb, dets, backend, cfg.refine, conf=cfg.conf, iou=cfg.iou)
+        if cfg.refine.enabled:
+            predicted = tracker.predicted(fr.time_s) if tracker is not None else ()
+            dets = refine(fr.rgb, dets, backend, cfg.refine, conf=cfg.conf, iou=cfg.iou, predicted=predicted)
         objs = []
         if tracker is not None:
             for o in tracker.update(fr.time_s, dets.xyxy, dets.cls, dets.conf):

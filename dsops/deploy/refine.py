@@ -6,6 +6,8 @@ each detection, sized so the box fills ``fill`` of it (never upsampled more than
 detector on the crop through the same post-processing, and keeps the crop's box when it matches (same class,
 IoU >= ``iou_min``). Each refined target costs one more inference, so it is limited to the ``max_targets`` most
 confident detections, and skipped where the crop would not be at least ``min_gain`` times finer than the frame.
+With the tracker's predictions, the budget left also searches the crop around each tracked target that the
+whole-frame pass missed (a far drone the 17 px view loses is often found at 2x on its predicted position).
 
     dets = refine(rgb, backend.detect(rgb), backend, RefineConfig(enabled=True))
 """
@@ -57,27 +59,55 @@ def crop_window(xyxy, frame_wh: tuple[int, int], input_side: int, cfg: RefineCon
     return x0, y0, side
 
 
-def refine(rgb: np.ndarray, dets: Detections, backend, cfg: RefineConfig, conf: float = 0.25,
-           iou: float = 0.7) -> Detections:
+def _redetect(rgb, win, box, cls: int, backend, conf: float, iou: float, iou_min: float):
+    """The best same-class detection on the crop ``win`` (x0, y0, side) as (xyxy, conf) in frame pixels, or None
+    when nothing there overlaps ``box`` by ``iou_min``."""
+    x0, y0, side = win
+    sub = backend.detect(rgb[y0:y0 + side, x0:x0 + side], conf=conf, iou=iou)
+    same = np.flatnonzero(sub.cls == cls)
+    if not len(same):
+        return None
+    cand = sub.xyxy[same] + np.array([x0, y0, x0, y0], np.float32)
+    overlap = box_iou(np.asarray(box, np.float64).reshape(1, 4), cand.astype(np.float64))[0]
+    j = int(np.argmax(overlap))
+    return (cand[j], float(sub.conf[same[j]])) if overlap[j] >= iou_min else None
+
+
+def refine(rgb: np.ndarray, dets: Detections, backend, cfg: RefineConfig, conf: float = 0.25, iou: float = 0.7,
+           predicted=()) -> Detections:
     """``dets`` with the boxes of up to ``max_targets`` targets replaced by their re-detection on a zoomed crop
-    (boxes without a matching re-detection are kept as they were)."""
-    if not cfg.enabled or not len(dets) or cfg.max_targets == 0:
+    (boxes without a matching re-detection are kept as they were). ``predicted``: (class, xyxy) of tracked targets
+    at this frame (Tracker.predicted); with the budget left, each one that no detection of its class overlaps is
+    searched for on a crop around its prediction, and added when found there."""
+    if not cfg.enabled or cfg.max_targets == 0:
         return dets
     H, W = rgb.shape[:2]
-    input_side = min(backend.imgsz)
-    xyxy, score = dets.xyxy.copy(), dets.conf.copy()
-    for i in np.argsort(-dets.conf, kind="stable")[:cfg.max_targets]:
-        win = crop_window(xyxy[i], (W, H), input_side, cfg)
+    side_in = min(backend.imgsz)
+    xyxy, score, cls = list(dets.xyxy), list(dets.conf), list(dets.cls)
+    budget = cfg.max_targets                 # extra inferences left this frame
+    for i in np.argsort(-dets.conf, kind="stable"):
+        win = crop_window(dets.xyxy[i], (W, H), side_in, cfg) if budget else None
         if win is None:
             continue
-        x0, y0, side = win
-        sub = backend.detect(rgb[y0:y0 + side, x0:x0 + side], conf=conf, iou=iou)
-        same = np.flatnonzero(sub.cls == dets.cls[i])
-        if not len(same):
+        budget -= 1
+        found = _redetect(rgb, win, dets.xyxy[i], int(dets.cls[i]), backend, conf, iou, cfg.iou_min)
+        if found is not None:
+            xyxy[i], score[i] = found
+    for c, box in predicted:
+        same = [b for b, k in zip(dets.xyxy, dets.cls) if k == c]
+        if same and box_iou(np.asarray(box, np.float64).reshape(1, 4), np.asarray(same, np.float64)).max() >= 0.1:
+            continue  # the detector has it
+        win = crop_window(box, (W, H), side_in, cfg) if budget else None
+        if win is None:
             continue
-        cand = sub.xyxy[same] + np.array([x0, y0, x0, y0], np.float32)
-        overlap = box_iou(dets.xyxy[i:i + 1].astype(np.float64), cand.astype(np.float64))[0]
-        j = int(np.argmax(overlap))
-        if overlap[j] >= cfg.iou_min:
-            xyxy[i], score[i] = cand[j], sub.conf[same[j]]
-    return Detections(xyxy, score, dets.cls.copy())
+        budget -= 1
+        # a coasting prediction drifts: accept any overlap with it
+        found = _redetect(rgb, win, box, int(c), backend, conf, iou, 0.05)
+        if found is not None:
+            xyxy.append(found[0])
+            score.append(found[1])
+            cls.append(c)
+    if not xyxy:
+        return dets
+    return Detections(np.asarray(xyxy, np.float32).reshape(-1, 4), np.asarray(score, np.float32),
+                      np.asarray(cls, np.int64))

@@ -112,3 +112,33 @@ def test_detect_stream_with_refine_ranges_a_far_target_better():
         recs = list(detect_stream(iter(frames), backend, cfg))
         errors[on] = mean_relative_error(real, [r.objects[0].distance_m for r in recs])
     assert errors[True] < 0.5 * errors[False], errors
+
+
+def test_tracked_target_lost_by_the_full_frame_is_found_on_its_predicted_crop():
+    from dsops.deploy.camera import PROFILES
+    from dsops.deploy.detect import DetectConfig, Frame, detect_stream
+    from dsops.deploy.tracker import TrackerConfig
+
+    class SmallBlind(ThresholdBackend):
+        """Misses anything under 20 input pixels wide, as a network misses targets below its smallest stride."""
+        def raw(self, img_lb):
+            out = super().raw(img_lb)
+            return out if out.shape[1] and out[2, 0] >= 20 else np.zeros((5, 0), np.float32)
+
+    widths = np.linspace(90.0, 40.0, 20)         # 30 -> 13 px in the 3x-shrunk full frame
+    x = 800.0 + 4.0 * np.arange(len(widths))      # drifting right at 120 px/s
+    frames = [Frame(i, i / 30, f"f{i}", frame_with_box(x[i], 500.0, x[i] + w, 500.0 + 0.4 * w))
+              for i, w in enumerate(widths)]
+    matched = {}
+    for on in (False, True):
+        cfg = DetectConfig(camera=PROFILES["synth"], tracker=TrackerConfig(n_init=1, max_misses=30),
+                           refine=RefineConfig(enabled=on))
+        recs = list(detect_stream(iter(frames), SmallBlind(), cfg))
+        matched[on] = [any(o.matched for o in r.objects) for r in recs]
+        if on:   # one track all along, and the late, small boxes are measured, not coasted
+            assert {o.track_id for r in recs for o in r.objects} == {1}
+            last = recs[-1].objects[0]
+            # the filtered width lags a shrinking target a little (constant-size model)
+            assert last.xyxy[2] - last.xyxy[0] == pytest.approx(widths[-1], rel=0.06)
+    assert sum(matched[False]) <= 12   # the whole frame loses it below 60 px (frame 12 on)
+    assert all(matched[True])
