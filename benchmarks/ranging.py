@@ -19,7 +19,7 @@ drone first fits in 90 % of the frame width; the covered range is printed). Meas
                  it (dsops.deploy.refine, `dsops detect --refine`)
   *-cal          with --calibrate N: the EKF + size-velocity boxes ranged with f/s fitted by `dsops range
                  calibrate` from N frames of another flight (other background, other seed) at known distances;
-                 with --calibrate-offset also a constant box-width offset (`calibrate --offset`)
+                 *-calo: f/s and a constant box-width offset (`dsops range calibrate --offset`)
 The paper reports 4.18 % (0.5-5 m) and 2.40 % (2-50 m).
 
 A detector for the model-* columns must see drones from ~17 px to ~580 px wide after the letterbox (1920x1080
@@ -41,6 +41,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from dsops.core.errors import DataError  # noqa: E402
 from dsops.deploy.camera import PROFILES  # noqa: E402
 from dsops.deploy.classes import CLASS_WIDTHS  # noqa: E402
 from dsops.deploy.ekf import EKFConfig  # noqa: E402
@@ -121,8 +122,6 @@ def main(argv=None) -> int:
     ap.add_argument("--calibrate", type=int, default=0, metavar="N",
                     help="also the *-cal columns: per lens, f/s fitted (dsops range calibrate) from N frames of a "
                          "separate flight at known distances, measured by the same detector (0: off)")
-    ap.add_argument("--calibrate-offset", action="store_true",
-                    help="the *-cal columns fit a box-width offset too (dsops range calibrate --offset)")
     ap.add_argument("--json", help="also write the results here")
     args = ap.parse_args(argv)
     backend = None
@@ -158,7 +157,8 @@ def main(argv=None) -> int:
                   f"{rng_name} at {focal:g} mm")
             for name in ("model", "zoom"):
                 r.update({f"{name}-raw": float("nan"), f"{name}-hits": 0, f"{name}-ekf": float("nan"),
-                          f"{name}-ekf-sv": float("nan"), f"{name}-cal": float("nan")})
+                          f"{name}-ekf-sv": float("nan"), f"{name}-cal": float("nan"),
+                          f"{name}-calo": float("nan")})
         elif backend is not None:
             model_cid = list(backend.names).index(cls)
             det, det_zoom, spent = [], [], {"model": 0.0, "zoom": 0.0}
@@ -184,15 +184,18 @@ def main(argv=None) -> int:
                 r[f"{name}-ekf-sv"], _ = errors(ranger, cid, real, sv)
                 if args.calibrate:
                     ms = [Measurement(cls, float(b[2] - b[0]), d) for d, b in cal[name] if b is not None]
-                    if len(ms) < 2:
-                        print(f"note: {name} found the drone in {len(ms)} of {args.calibrate} calibration frames at "
-                              f"{focal:g} mm: no {name}-cal value")
-                        r[f"{name}-cal"] = float("nan")
-                        continue
-                    cam_cal, rep = calibrate(ms, cam, offset=args.calibrate_offset)
-                    r[f"{name}-cal"], _ = errors(Ranger(cam_cal, NAMES), cid, real, sv)
-                    r[f"{name}-cal-focal"] = rep["calibrated_focal_px"] / cam.focal_px
-                    r[f"{name}-cal-offset-px"] = rep["width_offset_px"]
+                    for col, offset in ((f"{name}-cal", False), (f"{name}-calo", True)):
+                        try:
+                            cam_cal, rep = calibrate(ms, cam, offset=offset)
+                        except DataError as e:
+                            print(f"note: no {col} at {focal:g} mm: {e} ({len(ms)} of {args.calibrate} frames found)")
+                            r[col] = float("nan")
+                            continue
+                        r[col], _ = errors(Ranger(cam_cal, NAMES), cid, real, sv)
+                        r[f"{col}-focal"] = rep["calibrated_focal_px"] / cam.focal_px
+                        r[f"{col}-offset-px"] = rep["width_offset_px"]
+            r["boxes"] = {"time_s": list(times), "truth": [list(map(float, b)) for b in truth],
+                          **{n: [None if b is None else [float(v) for v in b] for b in bs] for n, bs in variants}}
             # per frame: true distance and box width, then each variant's raw box width (None = missed)
             r["widths"] = [[float(dr), float(t[2] - t[0])] + [None if b[i] is None else float(b[i][2] - b[i][0])
                                                                for _, b in variants]
@@ -202,7 +205,7 @@ def main(argv=None) -> int:
            (["model-raw", "model-ekf", "model-ekf-sv"] if backend else []) + \
            (["zoom-raw", "zoom-ekf", "zoom-ekf-sv"] if backend and zoom else [])
     if backend and args.calibrate:
-        cols += ["model-cal"] + (["zoom-cal"] if zoom else [])
+        cols += ["model-cal", "model-calo"] + (["zoom-cal", "zoom-calo"] if zoom else [])
     print(f"ranging benchmark: mean relative error |d_real - d_mea| / d_real at {args.fps:g} fps, flights at "
           f"{SPEED['0.5-5 m'] * args.speed_scale:g} m/s (0.5-5 m) and {SPEED['2-50 m'] * args.speed_scale:g} m/s "
           f"(2-50 m); load average {os.getloadavg()[0]:.1f}")
