@@ -23,9 +23,9 @@ drone first fits in 90 % of the frame width; the covered range is printed). Meas
 The paper reports 4.18 % (0.5-5 m) and 2.40 % (2-50 m).
 
 A detector for the model-* columns must see drones from ~17 px to ~580 px wide after the letterbox (1920x1080
-frames shrink 3x at imgsz 640). The one measured in the issue note is ADG-YOLO trained at 640 on 2400 renders of
-this camera, in two phases (6 epochs, then 5 at a lower lr; ~85 min on 2 CPU cores): the exact commands are in
-the headers of pipelines/train/ranging-synth640.yaml and ranging-synth640-ft.yaml.
+frames shrink 3x at imgsz 640). The one measured in the README is ADG-YOLO trained at 640 on 2400 renders of this
+camera for 11 epochs (~90 min on 2 CPU cores): the exact commands are in the header of
+pipelines/train/ranging-synth640.yaml.
 """
 from __future__ import annotations
 
