@@ -10,8 +10,9 @@ from dsops.train.config import TrainConfig
 CONFIGS = sorted((Path(__file__).resolve().parents[2] / "pipelines" / "train").glob("*.yaml"))
 
 
-def test_there_are_shipped_configs():
-    assert len(CONFIGS) >= 4
+def test_the_documented_configs_are_shipped():
+    # the README and the benchmarks point at these; the glob above must find them
+    assert {"dronenet-cpu320.yaml", "ranging-synth640.yaml", "synth-cpu160.yaml"} <= {p.name for p in CONFIGS}
 
 
 @pytest.mark.parametrize("path", CONFIGS, ids=lambda p: p.name)
