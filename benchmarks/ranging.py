@@ -90,16 +90,26 @@ def pick(dets, cls_id, truth_xyxy):
     return dets.xyxy[keep][pairs[0][1]] if pairs else None
 
 
+def detect_variants(backend, zoom, img, truth_xyxy, cls_id, conf):
+    """{variant: (matched box or None, seconds)}: the whole-frame pass ("model") and, with ``zoom``, the same
+    pass plus refinement ("zoom", timed from the start of the whole-frame pass)."""
+    t0 = time.perf_counter()
+    d = backend.detect(img, conf=conf)
+    out = {"model": (pick(d, cls_id, truth_xyxy), time.perf_counter() - t0)}
+    if zoom is not None:
+        dz = refine(img, d, backend, zoom, conf=conf)
+        out["zoom"] = (pick(dz, cls_id, truth_xyxy), time.perf_counter() - t0)
+    return out
+
+
 def calibration_boxes(backend, zoom, cls, focal, d0, d1, n, seed, conf, cls_id):
     """A separate 'tape-measured' flight: n frames evenly spaced over the range, another background and drone
     instance (seed); per variant a list of (true distance, detected box or None)."""
     _, _, frames = clip(cls, focal, d0, d1, 1.0, 30.0, seed=seed, frames=n)
-    out = {"model": [], "zoom": []}
+    out = {}
     for _, img, o in frames:
-        d = backend.detect(img, conf=conf)
-        out["model"].append((o.distance_m, pick(d, cls_id, o.box.xyxy)))
-        if zoom is not None:
-            out["zoom"].append((o.distance_m, pick(refine(img, d, backend, zoom, conf=conf), cls_id, o.box.xyxy)))
+        for name, (box, _) in detect_variants(backend, zoom, img, o.box.xyxy, cls_id, conf).items():
+            out.setdefault(name, []).append((o.distance_m, box))
     return out
 
 
@@ -161,19 +171,13 @@ def main(argv=None) -> int:
                           f"{name}-calo": float("nan")})
         elif backend is not None:
             model_cid = list(backend.names).index(cls)
-            det, det_zoom, spent = [], [], {"model": 0.0, "zoom": 0.0}
+            found, spent = {}, {}
             for (_, img, o) in frames:
-                t1 = time.perf_counter()
-                d = backend.detect(img, conf=args.conf)
-                t2 = time.perf_counter()
-                det.append(pick(d, model_cid, o.box.xyxy))
-                spent["model"] += t2 - t1
-                if zoom is not None:
-                    dz = refine(img, d, backend, zoom, conf=args.conf)
-                    spent["zoom"] += time.perf_counter() - t1
-                    det_zoom.append(pick(dz, model_cid, o.box.xyxy))
+                for name, (box, sec) in detect_variants(backend, zoom, img, o.box.xyxy, model_cid, args.conf).items():
+                    found.setdefault(name, []).append(box)
+                    spent[name] = spent.get(name, 0.0) + sec
             r.update({f"{k}-ms": 1e3 * v / len(frames) for k, v in spent.items()})
-            variants = [("model", det)] + ([("zoom", det_zoom)] if zoom is not None else [])
+            variants = list(found.items())
             if args.calibrate:
                 cal = calibration_boxes(backend, zoom, cls, focal, d0, d1, args.calibrate, seed=1000 + k,
                                         conf=args.conf, cls_id=model_cid)
@@ -194,12 +198,9 @@ def main(argv=None) -> int:
                         r[col], _ = errors(Ranger(cam_cal, NAMES), cid, real, sv)
                         r[f"{col}-focal"] = rep["calibrated_focal_px"] / cam.focal_px
                         r[f"{col}-offset-px"] = rep["width_offset_px"]
+            # every frame's true and detected boxes (None = missed), for the bias table below and offline analysis
             r["boxes"] = {"time_s": list(times), "truth": [list(map(float, b)) for b in truth],
                           **{n: [None if b is None else [float(v) for v in b] for b in bs] for n, bs in variants}}
-            # per frame: true distance and box width, then each variant's raw box width (None = missed)
-            r["widths"] = [[float(dr), float(t[2] - t[0])] + [None if b[i] is None else float(b[i][2] - b[i][0])
-                                                               for _, b in variants]
-                           for i, (dr, t) in enumerate(zip(real, truth))]
         rows.append(r)
     cols = ["truth", "labelimg", "yaw", "sim-raw", "sim-ekf", "sim-ekf-sv"] + \
            (["model-raw", "model-ekf", "model-ekf-sv"] if backend else []) + \
@@ -229,12 +230,12 @@ def main(argv=None) -> int:
         print("detector box widths against the truth, per flight: mean signed error in px and in % (a bias the "
               "EKF cannot remove), and RMS %")
         for r in rows:
-            if "widths" not in r:
+            if "boxes" not in r:
                 continue
-            w = r["widths"]
             cells = []
-            for j, name in enumerate(["model"] + (["zoom"] if zoom else [])):
-                pairs = np.array([(x[1], x[2 + j]) for x in w if x[2 + j] is not None])
+            for name in ["model"] + (["zoom"] if zoom else []):
+                pairs = np.array([(t[2] - t[0], b[2] - b[0]) for t, b in zip(r["boxes"]["truth"], r["boxes"][name])
+                                  if b is not None])
                 if not len(pairs):
                     continue
                 dpx = pairs[:, 1] - pairs[:, 0]

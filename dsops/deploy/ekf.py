@@ -140,8 +140,16 @@ class BoxEKF:
 
     @property
     def xyxy(self) -> np.ndarray:
-        cx, cy, w, h = self.box_cxcywh
-        return np.array([cx - w / 2, cy - h / 2, cx + w / 2, cy + h / 2])
+        return _state_xyxy(self.x)
+
+    def predicted_xyxy(self, dt: float) -> np.ndarray:
+        """The box the filter predicts ``dt`` seconds ahead, leaving its state as it is."""
+        return _state_xyxy(transition(dt, self.sv) @ self.x)
+
+
+def _state_xyxy(x: np.ndarray) -> np.ndarray:
+    cx, cy, w, h = x[[0, 1, 4, 5]]
+    return np.array([cx - w / 2, cy - h / 2, cx + w / 2, cy + h / 2])
 
 
 def xyxy_to_z(xyxy) -> np.ndarray:

@@ -59,8 +59,7 @@ class Ranger:
             return RangeResult(None, p, why + f" (give one with --width {name}=METRES)")
         if p <= 0:
             return RangeResult(None, p, "box has no width")
-        d = W * self.camera.focal_px / p * self.camera.class_correction.get(name, 1.0)
-        return RangeResult(float(d), p)
+        return RangeResult(float(_distance(W, p, self.camera, name)), p)
 
 
 @dataclass(frozen=True)
@@ -119,7 +118,11 @@ def calibrate(ms: list[Measurement], camera: Camera, widths: dict[str, float | N
     return new, report
 
 
+def _distance(W: float, p: float, camera: Camera, name: str) -> float:
+    """D = W f / (p s) for a box width p already corrected by the camera's width offset."""
+    return W * camera.focal_px / p * camera.class_correction.get(name, 1.0)
+
+
 def _errors(ms: list[Measurement], widths, camera: Camera) -> float:
-    d = [widths[m.cls] * camera.focal_px / (m.width_px + camera.width_offset_px)
-         * camera.class_correction.get(m.cls, 1.0) for m in ms]
+    d = [_distance(widths[m.cls], m.width_px + camera.width_offset_px, camera, m.cls) for m in ms]
     return float(np.mean([abs(x - m.distance_m) / m.distance_m for x, m in zip(d, ms)]))

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from dsops.deploy.ekf import BoxEKF, EKFConfig, transition, xyxy_to_z
+from dsops.deploy.ekf import BoxEKF, EKFConfig, xyxy_to_z
 
 CHI2_4DOF = {0.95: 9.488, 0.99: 13.277, 0.999: 18.467}
 _BIG = 1e9
@@ -105,13 +105,7 @@ class Tracker:
         """(class, predicted xyxy at time ``t``) of every confirmed track, leaving the filters as they are: where
         to look for targets before this frame's update."""
         dt = 0.0 if self.t is None else max(0.0, t - self.t)
-        out = []
-        for tr in self.tracks:
-            if tr.confirmed:
-                x = transition(dt, tr.ekf.sv) @ tr.ekf.x
-                cx, cy, w, h = x[[0, 1, 4, 5]]
-                out.append((tr.cls, np.array([cx - w / 2, cy - h / 2, cx + w / 2, cy + h / 2])))
-        return out
+        return [(tr.cls, tr.ekf.predicted_xyxy(dt)) for tr in self.tracks if tr.confirmed]
 
     def update(self, t: float, xyxy, cls, conf=None) -> list[TrackOutput]:
         """Feed one frame's detections (original pixels) taken at time ``t`` seconds; returns confirmed tracks."""
