@@ -94,9 +94,36 @@ def run(args) -> int:
     except KeyboardInterrupt:
         pass  # Ctrl+C is how the user ends `dsops view`
     finally:
+        shutdown(session)
+    return 0
+
+
+SHUTDOWN_S = 5.0
+
+
+def shutdown(session, seconds: float = SHUTDOWN_S) -> None:
+    """Stop the App server and release the database, giving up after ``seconds``.
+
+    FiftyOne waits for its service processes without a limit, and they stop mongod, which on a loaded machine took
+    over a minute. Each service is told to stop by the close of its stdin, which also happens when this process
+    exits, so past the limit dsops exits at once and lets them finish on their own."""
+    import os
+    import threading
+
+    from dsops.curate import fiftyone_db
+
+    def stop():
         session.close()
         fiftyone_db.disconnect()
-    return 0
+
+    worker = threading.Thread(target=stop, name="dsops-view-shutdown", daemon=True)
+    worker.start()
+    worker.join(seconds)
+    if worker.is_alive():
+        print(f"dsops view: the App server and database are still stopping after {seconds:.0f} s; they finish "
+              "in the background", file=sys.stderr, flush=True)
+        sys.stdout.flush()
+        os._exit(0)  # not sys.exit: FiftyOne's exit handlers would wait for the same services again
 
 
 def _check_port_free(address: str, port: int) -> None:

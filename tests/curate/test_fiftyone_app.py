@@ -188,7 +188,7 @@ def test_app_shows_every_sample_stays_local_and_its_tags_come_back(tmp_path, syn
             browser.close()
         view.send_signal(signal.SIGINT)  # Ctrl+C: how a user ends `dsops view`
         try:
-            assert view.wait(timeout=60) == 0
+            assert view.wait(timeout=30) == 0  # the shutdown gives up after 5 s (dsops.commands.view.shutdown)
         finally:
             view.kill() if view.poll() is None else None
             if fo.dataset_exists(name):

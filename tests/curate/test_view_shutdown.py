@@ -1,0 +1,38 @@
+"""Ctrl+C ends `dsops view` within a few seconds even when FiftyOne's services are slow to stop."""
+import subprocess
+import sys
+import textwrap
+import time
+
+SCRIPT = textwrap.dedent("""
+    import sys, time
+    from dsops.commands import view
+    from dsops.curate import fiftyone_db
+
+    fiftyone_db.disconnect = lambda: None
+
+    class Session:
+        def close(self):
+            time.sleep(float(sys.argv[1]))   # FiftyOne waiting for a service process that takes its time
+
+    view.shutdown(Session(), seconds=1.0)
+    print("returned", flush=True)
+""")
+
+
+def _run(close_s: float):
+    t = time.monotonic()
+    p = subprocess.run([sys.executable, "-c", SCRIPT, str(close_s)], capture_output=True, text=True, timeout=120)
+    return p, time.monotonic() - t
+
+
+def test_a_slow_shutdown_is_cut_at_its_limit_and_still_exits_0():
+    p, seconds = _run(60)
+    assert p.returncode == 0, p.stderr
+    assert "still stopping after 1 s" in p.stderr and "returned" not in p.stdout
+    assert seconds < 20  # interpreter start + imports + the 1 s limit, far below the 60 s close
+
+
+def test_a_quick_shutdown_returns_normally():
+    p, _ = _run(0)
+    assert p.returncode == 0 and "returned" in p.stdout and "still stopping" not in p.stderr
