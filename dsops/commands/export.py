@@ -16,8 +16,20 @@ DESCRIPTION = """Export a trained model.
 
 `int8` writes model-fp32.onnx, model-int8.onnx (ONNX Runtime QDQ) and model-rk3588-int8.rknn, evaluates all three
 on the same test images (the RKNN model in RKNN Toolkit 2's host simulator), prints one table, and writes
-export.json and MODEL_CARD.md. It exits 1 when an INT8 model loses more than --max-map50-drop mAP50 points.
-The RKNN step needs the isolated toolkit environment: `dsops rknn setup` once (or --no-rknn).
+export.json and MODEL_CARD.md. The RKNN step needs the isolated toolkit environment: `dsops rknn setup` once (or
+--no-rknn).
+
+Default recipe: per-channel INT8 weights, 8-bit activations calibrated (min-max) on 20 random validation images.
+ONNX Runtime: each SiLU runs in float on the dequantized convolution output and is rounded once, at its output,
+as the NPU's fused Conv+SiLU is (--ort-silu float); ORT's own default rounds the pre-activation, the sigmoid and
+the product, which made fp32-trained models lose 1-2 mAP50 points. Both backends: the last convolution of each box
+and class branch of the head, and the sigmoid / sum after it, stay in float (--ort-keep-float / --rknn-keep-float
+head: 6 convolutions, under 1 % of the weights and 2 % of the compute of ADG-YOLO).
+
+The gate: ΔmAP50 of each INT8 model against FP32 comes with a paired bootstrap interval over the test images
+(--bootstrap resamples, 95 %). An INT8 model fails, and the command exits 1, when it loses more than
+--max-map50-drop mAP50 points AND the interval excludes zero; a loss over the limit whose interval reaches zero is
+not told apart from the draw of test images: it passes with a warning to evaluate on more images.
 """
 
 
@@ -50,11 +62,18 @@ def add_arguments(parser) -> None:
     g.add_argument("--calib-split", choices=("train", "val", "test"), help="default val")
     g = q.add_argument_group("ONNX Runtime INT8")
     g.add_argument("--no-ort", action="store_true", help="skip the ONNX Runtime INT8 model")
-    g.add_argument("--ort-calibration", choices=("minmax", "percentile"))
+    g.add_argument("--ort-calibration", choices=("minmax", "percentile", "entropy"))
+    g.add_argument("--ort-keep-float", choices=("head", "none"),
+                   help="head (default): the head's last convolutions stay float; none: quantize every node")
+    g.add_argument("--ort-silu", choices=("float", "int8"),
+                   help="float (default): each SiLU rounded once, at its output, as the NPU fuses it; int8: ORT's "
+                        "default (pre-activation, sigmoid and product rounded)")
     g = q.add_argument_group("RKNN INT8")
     g.add_argument("--no-rknn", action="store_true", help="skip the RKNN model (no toolkit environment needed)")
     g.add_argument("--rknn-algorithm", choices=("normal", "mmse", "kl_divergence"), help="default normal")
     g.add_argument("--rknn-hybrid", choices=("off", "auto"), help="auto: keep sensitive layers in float16")
+    g.add_argument("--rknn-keep-float", choices=("head", "none"),
+                   help="head (default): the head's last convolutions run in float16 (hybrid quantization)")
     g.add_argument("--rknn-env", help="the toolkit environment (default .dsops/rknn-env or $DSOPS_RKNN_ENV)")
     g.add_argument("--rknn-python", help="an interpreter that already has rknn-toolkit2")
     g.add_argument("--rknn-timeout", type=int, help="seconds the conversion may take (default 1800)")
@@ -63,7 +82,9 @@ def add_arguments(parser) -> None:
     g = q.add_argument_group("evaluation and gate")
     g.add_argument("--eval-split", choices=("train", "val", "test"), help="default test")
     g.add_argument("--eval-limit", type=int, help="evaluate a seeded subset of N images (stated in the table)")
-    g.add_argument("--max-map50-drop", type=float, help="mAP50 points INT8 may lose (default 1.0)")
+    g.add_argument("--max-map50-drop", type=float, help="mAP50 points INT8 may lose (default 1.0; see the gate above)")
+    g.add_argument("--bootstrap", type=int, metavar="N",
+                   help="bootstrap resamples for the ΔmAP50 interval (default 1000; 0: judge the point value alone)")
     add_json_flag(q)
     q.set_defaults(_sub=_run_int8)
 
@@ -90,10 +111,11 @@ def _run_onnx(args) -> int:
 FLAG_KEYS = (
     (None, "imgsz", "imgsz"), ("calib", "count", "calib_count"), ("calib", "seed", "calib_seed"),
     ("calib", "strategy", "calib_strategy"), ("calib", "split", "calib_split"),
-    ("ort", "calibration", "ort_calibration"), ("rknn", "algorithm", "rknn_algorithm"),
+    ("ort", "calibration", "ort_calibration"), ("ort", "keep_float", "ort_keep_float"), ("ort", "silu", "ort_silu"),
+    ("rknn", "keep_float", "rknn_keep_float"), ("rknn", "algorithm", "rknn_algorithm"),
     ("rknn", "hybrid", "rknn_hybrid"), ("rknn", "env", "rknn_env"), ("rknn", "python", "rknn_python"),
     ("rknn", "timeout_s", "rknn_timeout"), (None, "eval_split", "eval_split"), (None, "eval_limit", "eval_limit"),
-    (None, "max_map50_drop", "max_map50_drop"),
+    (None, "max_map50_drop", "max_map50_drop"), (None, "bootstrap_resamples", "bootstrap"),
 )
 
 

@@ -76,6 +76,7 @@ class Row:
     latency_note: str = ""
     min_cosine: float | None = None    # worst output's cosine vs FP32 over the held-out images
     extra: dict = field(default_factory=dict)
+    d_mAP50_ci: list[float] | None = None  # [low, high]: paired bootstrap interval of d_mAP50 over the test images
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -88,18 +89,33 @@ def rows_with_deltas(fp32: Row, others: list[Row]) -> list[Row]:
     return [fp32, *others]
 
 
-def gate(rows: list[Row], max_drop: float) -> list[str]:
-    """Failures: INT8 rows that lose more than ``max_drop`` mAP50 points against FP32."""
-    return [f"{r.backend} loses {-r.d_mAP50:.2f} mAP50 points against FP32 (limit {max_drop:.2f})"
-            for r in rows if r.d_mAP50 is not None and -r.d_mAP50 > max_drop]
+GATE_RULE = ("an INT8 model fails when it loses more than the limit in mAP50 against FP32 AND the paired bootstrap "
+             "interval of that loss excludes zero (the loss is the model's, not the draw of test images'); a loss "
+             "over the limit whose interval reaches zero passes with a warning to evaluate on more images")
+
+
+def gate(rows: list[Row], max_drop: float) -> tuple[list[str], list[str]]:
+    """(failures, warnings) of the INT8 rows under GATE_RULE. A row without an interval is judged on its point
+    value alone."""
+    failures, warnings = [], []
+    for r in rows:
+        if r.d_mAP50 is None or -r.d_mAP50 <= max_drop:
+            continue
+        ci = f" (95 % interval {r.d_mAP50_ci[0]:+.2f} .. {r.d_mAP50_ci[1]:+.2f})" if r.d_mAP50_ci else ""
+        msg = f"{r.backend} loses {-r.d_mAP50:.2f} mAP50 points against FP32{ci} (limit {max_drop:.2f})"
+        if r.d_mAP50_ci is None or r.d_mAP50_ci[1] < 0:
+            failures.append(msg)
+        else:
+            warnings.append(msg + ": not significant on these images; evaluate on more test images to decide")
+    return failures, warnings
 
 
 def format_table(rows: list[Row], images: int, split: str) -> str:
-    head = ["backend", "mAP50", "mAP50-95", "dmAP50", "dmAP50-95", "size MB", "latency ms", "min cos"]
+    head = ["backend", "mAP50", "mAP50-95", "dmAP50", "95% interval", "dmAP50-95", "size MB", "latency ms", "min cos"]
     lines = []
     for r in rows:
         lines.append([r.backend, f"{r.mAP50:.2f}", f"{r.mAP50_95:.2f}",
-                      "-" if r.d_mAP50 is None else f"{r.d_mAP50:+.2f}",
+                      "-" if r.d_mAP50 is None else f"{r.d_mAP50:+.2f}", _ci(r),
                       "-" if r.d_mAP50_95 is None else f"{r.d_mAP50_95:+.2f}",
                       "-" if r.size_mb is None else f"{r.size_mb:.2f}",
                       (f"{r.latency_ms:.1f}" if r.latency_ms is not None else "n/a") + (f" {r.latency_note}"
@@ -107,21 +123,27 @@ def format_table(rows: list[Row], images: int, split: str) -> str:
                       "-" if r.min_cosine is None else f"{r.min_cosine:.4f}"])
     widths = [max(len(h), *(len(x[i]) for x in lines)) for i, h in enumerate(head)]
     fmt = lambda cells: "  ".join(c.ljust(w) if i == 0 else c.rjust(w) for i, (c, w) in enumerate(zip(cells, widths)))
-    out = [f"accuracy on {images} {split} images (mAP in points; latency: median of single-thread runs on this host)",
+    out = [f"accuracy on {images} {split} images (mAP in points; interval: paired bootstrap over the images; "
+           "latency: median of single-thread runs on this host)",
            fmt(head), fmt(["-" * w for w in widths])]
     out += [fmt(x) for x in lines]
     return "\n".join(out)
 
 
 def markdown_table(rows: list[Row]) -> str:
-    head = "| backend | mAP50 | mAP50-95 | ΔmAP50 | ΔmAP50-95 | size MB | latency ms | min cosine |"
-    out = [head, "|---|---:|---:|---:|---:|---:|---:|---:|"]
+    head = ("| backend | mAP50 | mAP50-95 | ΔmAP50 | 95 % interval | ΔmAP50-95 | size MB | latency ms | "
+            "min cosine |")
+    out = [head, "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
         out.append(f"| {r.backend} | {r.mAP50:.2f} | {r.mAP50_95:.2f} | "
-                   f"{'-' if r.d_mAP50 is None else f'{r.d_mAP50:+.2f}'} | "
+                   f"{'-' if r.d_mAP50 is None else f'{r.d_mAP50:+.2f}'} | {_ci(r)} | "
                    f"{'-' if r.d_mAP50_95 is None else f'{r.d_mAP50_95:+.2f}'} | "
                    f"{'-' if r.size_mb is None else f'{r.size_mb:.2f}'} | "
                    f"{'n/a' if r.latency_ms is None else f'{r.latency_ms:.1f}'}"
                    f"{(' ' + r.latency_note) if r.latency_note else ''} | "
                    f"{'-' if r.min_cosine is None else f'{r.min_cosine:.4f}'} |")
     return "\n".join(out)
+
+
+def _ci(r: Row) -> str:
+    return "-" if r.d_mAP50_ci is None else f"{r.d_mAP50_ci[0]:+.2f} .. {r.d_mAP50_ci[1]:+.2f}"

@@ -36,7 +36,13 @@ def model_card(doc: dict) -> str:
         markdown_table(rows),
         "",
         f"Gate: INT8 may lose at most {gate['max_map50_drop']:.2f} mAP50 points: "
-        + ("**passed**." if gate["passed"] else "**FAILED** — " + "; ".join(gate["failures"])),
+        + ("**passed**." if gate["passed"] else "**FAILED** — " + "; ".join(gate["failures"]))
+        + (f" Rule: {gate['rule']}." if gate.get("rule") else "")
+        + "".join(f" Inconclusive: {w}." for w in gate.get("inconclusive", [])),
+        "",
+        f"The 95 % interval of ΔmAP50 is a paired bootstrap over the {ev['images']} images ({cfg.get('bootstrap_resamples')} "
+        "resamples, the same draw for FP32 and INT8): how far the difference could move with another draw of test "
+        "images of this kind.",
         "",
         "Per-output cosine similarity against ONNX Runtime FP32 on held-out (non-calibration) images "
         f"({len(ev['cosine_images'])}). A *silent* output stayed below 1/255 in FP32 on every one of them (e.g. a "
@@ -58,13 +64,17 @@ def model_card(doc: dict) -> str:
     if "onnxruntime" in q:
         o = q["onnxruntime"]
         lines.append(f"- ONNX Runtime: static {o['format']}, per-channel {o['weights']} weights, {o['activations']} "
-                     f"activations, {o['calibration']} calibration, opset {o['opset']}.")
+                     f"activations, {o['calibration']} calibration, opset {o['opset']}. "
+                     + ("Each SiLU runs in float on its convolution's dequantized output and is rounded once, at "
+                        "its output (as the NPU fuses Conv+SiLU). " if o.get("silu") == "float" else "")
+                     + _float_part(o, "float32"))
     if "rknn" in q:
         r = q["rknn"]
         lines.append(f"- RKNN Toolkit {r['toolkit_version']}: target {r['target_platform']}, {r['quantized_dtype']}, "
                      f"{r['quantized_method']}-wise, algorithm {r['quantized_algorithm']}, "
                      f"hybrid {'auto' if r.get('auto_hybrid') else 'off'}, optimization level "
-                     f"{r['optimization_level']}, mean {r['mean_values']}, std {r['std_values']}.")
+                     f"{r['optimization_level']}, mean {r['mean_values']}, std {r['std_values']}. "
+                     + _float_part(r, "float16"))
     tk = doc["toolkits"]
     lines.append(f"- Versions: onnxruntime {tk['onnxruntime']}, onnx {tk['onnx']}, torch {tk['torch']}, numpy "
                  f"{tk['numpy']}" + (f"; RKNN env: rknn-toolkit2 {tk['rknn_env'].get('rknn-toolkit2')}, numpy "
@@ -108,3 +118,13 @@ def model_card(doc: dict) -> str:
         "",
     ]
     return "\n".join(lines)
+
+
+def _float_part(q: dict, dtype: str) -> str:
+    f = q.get("float_part")
+    if not f:
+        return "Every node is INT8."
+    return (f"Kept in {dtype}: the last convolution of each box and class branch of the head and the sigmoid / sum "
+            f"after it ({f['convs']} convolutions, {f['nodes']} nodes), {100 * f['weights_share']:.1f} % of the "
+            f"convolution weights and {100 * f['macs_share']:.1f} % of their multiply-accumulates: the cost in size "
+            "and compute against an all-INT8 model.")

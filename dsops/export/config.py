@@ -7,7 +7,9 @@ from dataclasses import asdict, dataclass, field, fields
 from dsops.core.errors import UsageError
 
 CALIB_STRATEGIES = ("random", "stratified")
-ORT_CALIBRATION = ("minmax", "percentile")
+ORT_CALIBRATION = ("minmax", "percentile", "entropy")
+KEEP_FLOAT = ("none", "head")
+SILU = ("float", "int8")
 RKNN_ALGORITHMS = ("normal", "mmse", "kl_divergence")
 RKNN_HYBRID = ("off", "auto")
 TARGET_PLATFORM = "rk3588"  # the RK3588S is the same NPU (3 cores, 6 TOPS) and uses the rk3588 target
@@ -24,7 +26,9 @@ class CalibConfig:
 @dataclass
 class OrtConfig:
     enabled: bool = True
-    calibration: str = "minmax"        # minmax | percentile
+    calibration: str = "minmax"        # minmax | percentile | entropy
+    keep_float: str = "head"           # head: the last conv of each head branch and what follows stay float
+    silu: str = "float"                # float: SiLU between a float conv output and one rounding (as the NPU fuses it)
     percentile: float = 99.999
     opset: int = 19                    # per-channel QDQ needs opset >= 13
     latency_runs: int = 20
@@ -36,6 +40,7 @@ class RknnConfig:
     target_platform: str = TARGET_PLATFORM
     algorithm: str = "normal"          # normal | mmse | kl_divergence
     hybrid: str = "off"                # off | auto (build(auto_hybrid=True) keeps sensitive layers in float16)
+    keep_float: str = "head"           # head: the last conv of each head branch runs in float16 (hybrid quantization)
     hybrid_cos_thresh: float = 0.98
     optimization_level: int = 3
     env: str | None = None             # the isolated environment folder (default .dsops/rknn-env)
@@ -54,7 +59,9 @@ class ExportConfig:
     eval_limit: int | None = None      # None: every image of eval_split; N: a seeded subset of N (stated in the table)
     cosine_images: int = 8             # held-out images for the per-output cosine check
     min_cosine: float = 0.99
-    max_map50_drop: float = 1.0        # points of mAP50 (0-100 scale) INT8 may lose against FP32
+    max_map50_drop: float = 1.0        # points of mAP50 (0-100 scale) INT8 may lose against FP32 (accuracy.GATE_RULE)
+    bootstrap_resamples: int = 1000    # paired bootstrap of the test images for the ΔmAP50 interval (0: none)
+    ci_level: float = 0.95
     conf: float = 0.001
     iou: float = 0.7
     max_det: int = 300
@@ -92,6 +99,11 @@ class ExportConfig:
             bad(f"calibration count {self.calib.count} < 1", "the paper used 20")
         if self.ort.calibration not in ORT_CALIBRATION:
             bad(f"ORT calibration {self.ort.calibration!r}", f"use one of {', '.join(ORT_CALIBRATION)}")
+        for section in (self.ort, self.rknn):
+            if section.keep_float not in KEEP_FLOAT:
+                bad(f"keep_float {section.keep_float!r}", f"use one of {', '.join(KEEP_FLOAT)}")
+        if self.ort.silu not in SILU:
+            bad(f"ORT silu {self.ort.silu!r}", f"use one of {', '.join(SILU)}")
         if self.ort.opset < 13:
             bad(f"opset {self.ort.opset} < 13", "per-channel QDQ at opset 12 writes a model ONNX Runtime cannot load; "
                                                 "use opset >= 13")

@@ -21,7 +21,8 @@ from dsops.core.io import atomic_write_json, atomic_write_text, sha256_file, sha
 from dsops.core.manifest import Manifest
 from dsops.core.schema import validate
 from dsops.export import calibration, ort_int8
-from dsops.export.accuracy import CosineAccumulator, Row, format_table, gate, min_cosine, rows_with_deltas
+from dsops.export.accuracy import (GATE_RULE, CosineAccumulator, Row, format_table, gate, min_cosine,
+                                   rows_with_deltas)
 from dsops.export.config import ExportConfig
 from dsops.export.inputs import PreparedImage, prepare
 
@@ -119,6 +120,7 @@ def export_int8(run_or_weights: Path, manifest_path: Path, out: Path, cfg: Expor
                         size_mb=_mb(fp32), latency_ms=ort_int8.latency_ms(fp32, evalp[held[0]], cfg.ort.latency_runs),
                         latency_note="(host CPU, 1 thread)")
         quantization: dict = {}
+        float_part = _float_part(fp32)
         cosine: dict = {}
         others: list[Row] = []
         artefacts = {"fp32_onnx": _artefact(fp32, out)}
@@ -127,15 +129,18 @@ def export_int8(run_or_weights: Path, manifest_path: Path, out: Path, cfg: Expor
             int8 = out / ORT_NAME
             t = time.monotonic()
             quantization["onnxruntime"] = ort_int8.quantize(fp32, int8, calib, cfg.ort)
+            if cfg.ort.keep_float == "head":
+                quantization["onnxruntime"]["float_part"] = float_part
             log(f"export: ORT INT8 {int8} ({_mb(int8):.2f} MB, {time.monotonic() - t:.1f} s)")
-            m, cosine["onnxruntime"] = _score(
+            m, cosine["onnxruntime"], int8_dets = _score(
                 ((im, ort_int8.as_float32(outs)) for im, outs in ort_int8.run_outputs(int8, evalp)),
                 evals, classes, post, ref, names)
             others.append(Row("ONNX INT8 (ORT QDQ)", ORT_NAME, 100 * m["mAP50"], 100 * m["mAP50_95"],
                               size_mb=_mb(int8),
                               latency_ms=ort_int8.latency_ms(int8, evalp[held[0]], cfg.ort.latency_runs),
                               latency_note="(host CPU, 1 thread)",
-                              min_cosine=min_cosine(cosine["onnxruntime"])))
+                              min_cosine=min_cosine(cosine["onnxruntime"]),
+                              d_mAP50_ci=_interval(evals, dets, int8_dets, classes, cfg)))
             artefacts["ort_int8"] = _artefact(int8, out)
 
         toolkit = {}
@@ -155,28 +160,32 @@ def export_int8(run_or_weights: Path, manifest_path: Path, out: Path, cfg: Expor
             shutil.copyfile(res.log, out / "rknn" / "convert.log")
             if res.analysis_dir and (res.analysis_dir / "error_analysis.txt").is_file():
                 shutil.copyfile(res.analysis_dir / "error_analysis.txt", out / "rknn" / "error_analysis.txt")
-            m, cosine["rknn"] = _score(((im, res.load_outputs(i)) for i, im in enumerate(evalp)),
-                                       evals, classes, post, ref, names)
+            m, cosine["rknn"], rknn_dets = _score(((im, res.load_outputs(i)) for i, im in enumerate(evalp)),
+                                                  evals, classes, post, ref, names)
             quantization["rknn"] = {**res.settings, "toolkit_version": res.toolkit_version,
                                     "calibration_images": len(calib)}
+            if cfg.rknn.keep_float == "head":
+                quantization["rknn"]["float_part"] = float_part
             others.append(Row(f"RKNN INT8 {cfg.rknn.target_platform} (simulator)", RKNN_NAME, 100 * m["mAP50"],
                               100 * m["mAP50_95"], size_mb=_mb(rk), latency_ms=None,
                               latency_note="(simulator; time on the board)",
                               min_cosine=min_cosine(cosine["rknn"]),
-                              extra={"simulator_s": res.timings_s.get("inference")}))
+                              extra={"simulator_s": res.timings_s.get("inference")},
+                              d_mAP50_ci=_interval(evals, dets, rknn_dets, classes, cfg)))
             artefacts["rknn"] = _artefact(rk, out)
     finally:
         if tmp_owner:
             tmp_owner.cleanup()
 
     rows = rows_with_deltas(rows_fp32, others)
-    failures = gate(rows, cfg.max_map50_drop)
+    failures, inconclusive = gate(rows, cfg.max_map50_drop)
     low_cos = [f"{backend}: {name} cosine {v['cosine']:.4f} < {cfg.min_cosine}"
                for backend, per in cosine.items() for name, v in per.items()
                if not v["silent"] and v["cosine"] < cfg.min_cosine]
     table = format_table(rows, len(evals), cfg.eval_split)
     doc = _manifest(cfg, weights, run_dir, meta, manifest_path, manifest, calib, evals, held, evalp, rows, cosine,
-                    quantization, artefacts, toolkit, failures, low_cos, time.monotonic() - t_start)
+                    quantization, artefacts, toolkit, failures, inconclusive + low_cos, time.monotonic() - t_start)
+    doc["gate"]["inconclusive"] = inconclusive
     validate(doc, "export-manifest")
     atomic_write_json(out / "export.json", doc)
     from dsops.export.card import model_card
@@ -185,8 +194,31 @@ def export_int8(run_or_weights: Path, manifest_path: Path, out: Path, cfg: Expor
     return ExportReport(doc, table, failures, out)
 
 
-def _score(outputs, evals, classes, post, ref: dict, names) -> tuple[dict, dict]:
-    """(image, raw outputs) in evaluation order -> (metrics, per-output cosine vs the FP32 ``ref`` images)."""
+def _float_part(fp32: Path) -> dict:
+    """What keep_float 'head' keeps in float, and its share of the model's weights and compute."""
+    import onnx
+
+    from dsops.export.graph import conv_share, head_tail
+
+    proto = onnx.load(str(fp32))
+    tail = head_tail(proto)
+    return {"nodes": len(tail.nodes), **conv_share(proto, tail.convs)}
+
+
+def _interval(evals, reference: dict, other: dict, classes, cfg: ExportConfig) -> list[float] | None:
+    """[low, high] of the paired bootstrap ΔmAP50 (points), or None when switched off."""
+    if not cfg.bootstrap_resamples:
+        return None
+    from dsops.evaluate.bootstrap import paired_delta_map50
+
+    r = paired_delta_map50(evals, reference, other, len(classes), resamples=cfg.bootstrap_resamples,
+                           level=cfg.ci_level)
+    return [round(r["low"], 2), round(r["high"], 2)]
+
+
+def _score(outputs, evals, classes, post, ref: dict, names) -> tuple[dict, dict, dict]:
+    """(image, raw outputs) in evaluation order -> (metrics, per-output cosine vs the FP32 ``ref`` images,
+    detections per image key)."""
     from dsops.evaluate import evaluate
     from dsops.inference import postprocess_rknn
 
@@ -196,7 +228,7 @@ def _score(outputs, evals, classes, post, ref: dict, names) -> tuple[dict, dict]
         dets[im.key] = postprocess_rknn(outs, im.lb, **post)
         if i in ref:
             acc.add(ref[i], outs)
-    return evaluate(evals, dets, classes, subsets=False), acc.result()
+    return evaluate(evals, dets, classes, subsets=False), acc.result(), dets
 
 
 def _mb(p: Path) -> float:
@@ -247,6 +279,7 @@ def _manifest(cfg, weights, run_dir, meta, manifest_path, manifest, calib: list[
         "quantization": quantization,
         "results": [r.to_dict() for r in rows],
         "cosine": cosine,
-        "gate": {"max_map50_drop": cfg.max_map50_drop, "passed": not failures, "failures": failures},
+        "gate": {"max_map50_drop": cfg.max_map50_drop, "passed": not failures, "failures": failures,
+                 "rule": GATE_RULE},
         "warnings": warnings,
     }

@@ -16,6 +16,7 @@ import numpy as np
 
 from dsops.core.errors import DataError
 from dsops.export.config import OrtConfig
+from dsops.export.graph import head_tail, silu_nodes
 from dsops.export.inputs import PreparedImage
 
 
@@ -62,17 +63,26 @@ def quantize(fp32: Path, out: Path, calib: list[PreparedImage], cfg: OrtConfig) 
         raise DataError(f"the FP32 model has opset {opset}; per-channel QDQ needs >= 13", file=str(fp32),
                         fix="re-export with `dsops export onnx --opset 19`")
     reader_cls = type("CalibReader", (_Reader, CalibrationDataReader), {})
+    method_extra = {"CalibPercentile": cfg.percentile} if cfg.calibration == "percentile" else {}
     input_name = session(fp32).get_inputs()[0].name
-    method = {"minmax": CalibrationMethod.MinMax, "percentile": CalibrationMethod.Percentile}[cfg.calibration]
-    extra = {"CalibPercentile": cfg.percentile} if cfg.calibration == "percentile" else {}
+    method = {"minmax": CalibrationMethod.MinMax, "percentile": CalibrationMethod.Percentile,
+              "entropy": CalibrationMethod.Entropy}[cfg.calibration]
     with tempfile.TemporaryDirectory(prefix="dsops-ort-") as tmp:
         prep = Path(tmp) / "pre.onnx"
         # shape inference + constant folding first, as ORT recommends: more nodes get quantized, fewer Q/DQ pairs
         quant_pre_process(str(fp32), str(prep), skip_symbolic_shape=True)
+        graph = onnx.load(str(prep))
+        kept = head_tail(graph).nodes if cfg.keep_float == "head" else []
+        extra = dict(method_extra)
+        if cfg.silu == "float":
+            silu = silu_nodes(graph)
+            kept += [n for n in silu if n not in kept]
+            # the convolution's output stays float too: it is the SiLU's input, rounded only after the SiLU
+            extra["OpTypesToExcludeOutputQuantization"] = ["Conv"]
         try:
             quantize_static(str(prep), str(out), reader_cls(input_name, calib), quant_format=QuantFormat.QDQ,
                             per_channel=True, activation_type=QuantType.QUInt8, weight_type=QuantType.QInt8,
-                            calibrate_method=method, extra_options=extra,
+                            calibrate_method=method, extra_options=extra, nodes_to_exclude=kept,
                             calibration_providers=["CPUExecutionProvider"])
         except ValueError as e:
             if "Too many bins" not in str(e):
@@ -82,8 +92,10 @@ def quantize(fp32: Path, out: Path, calib: list[PreparedImage], cfg: OrtConfig) 
                             "constant over the calibration images)", file=str(fp32),
                             fix="use --ort-calibration minmax, or more / more varied calibration images") from e
     return {"format": "QDQ", "per_channel": True, "weights": "QInt8", "activations": "QUInt8",
-            "calibration": cfg.calibration, **({"percentile": cfg.percentile} if extra else {}),
+            "calibration": cfg.calibration, **({"percentile": cfg.percentile} if method_extra else {}),
+            "keep_float": cfg.keep_float, "silu": cfg.silu, "float_nodes": len(kept),
             "calibration_images": len(calib), "opset": opset}
+
 
 
 def run_outputs(path: Path, images: list[PreparedImage], threads: int | None = None):

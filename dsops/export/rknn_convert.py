@@ -40,7 +40,7 @@ class RknnResult:
 
 
 def make_job(cfg: RknnConfig, onnx: Path, rknn: Path, dataset: Path, work: Path, simulate: list[Path],
-             analysis_inputs: list[Path]) -> dict:
+             analysis_inputs: list[Path], float_ranges=()) -> dict:
     """The worker's job file. Every path is made absolute: the worker runs with ``work`` as its folder."""
     onnx, rknn, dataset, work = (Path(p).resolve() for p in (onnx, rknn, dataset, work))
     simulate, analysis_inputs = [Path(p).resolve() for p in simulate], [Path(p).resolve() for p in analysis_inputs]
@@ -49,7 +49,8 @@ def make_job(cfg: RknnConfig, onnx: Path, rknn: Path, dataset: Path, work: Path,
         "config": {"target_platform": cfg.target_platform, "mean_values": MEAN_VALUES, "std_values": STD_VALUES,
                    "quantized_dtype": "w8a8", "quantized_algorithm": cfg.algorithm, "quantized_method": "channel",
                    "optimization_level": cfg.optimization_level, "auto_hybrid_cos_thresh": cfg.hybrid_cos_thresh},
-        "build": {"do_quantization": True, "dataset": str(dataset), "auto_hybrid": cfg.hybrid == "auto"},
+        "build": {"do_quantization": True, "dataset": str(dataset), "auto_hybrid": cfg.hybrid == "auto",
+                  "float_ranges": [list(r) for r in float_ranges]},
         "simulate": {"inputs": [str(p) for p in simulate], "outputs_dir": str(work / "sim")} if simulate else None,
         "accuracy_analysis": ({"inputs": [str(p) for p in analysis_inputs], "output_dir": str(work / "analysis")}
                               if analysis_inputs else None),
@@ -57,6 +58,17 @@ def make_job(cfg: RknnConfig, onnx: Path, rknn: Path, dataset: Path, work: Path,
     }
     validate(job, "rknn-job")
     return job
+
+
+def float_ranges(cfg: RknnConfig, onnx_path: Path) -> list[tuple[str, str]]:
+    """The [input, output] tensor ranges the RKNN model keeps in float16 (none unless keep_float is 'head')."""
+    if cfg.keep_float != "head":
+        return []
+    import onnx
+
+    from dsops.export.graph import head_tail
+
+    return head_tail(onnx.load(str(onnx_path), load_external_data=False)).ranges
 
 
 def log_tail(log: Path, n: int = LOG_TAIL) -> str:
@@ -121,7 +133,7 @@ def convert(cfg: RknnConfig, python: Path, onnx: Path, rknn: Path, calib: list[P
     work.mkdir(parents=True, exist_ok=True)
     dataset = work / "dataset.txt"
     dataset.write_text("".join(f"{Path(p).resolve()}\n" for p in calib), encoding="utf-8")  # read from ``work``
-    job = make_job(cfg, onnx, rknn, dataset, work, simulate, list(analysis_inputs))
+    job = make_job(cfg, onnx, rknn, dataset, work, simulate, list(analysis_inputs), float_ranges(cfg, onnx))
     result = run_job(job, python, work, cfg.timeout_s)
     if len(result["outputs"]) != len(simulate):
         raise DataError(f"the RKNN worker returned {len(result['outputs'])} outputs for {len(simulate)} inputs",
@@ -130,6 +142,7 @@ def convert(cfg: RknnConfig, python: Path, onnx: Path, rknn: Path, calib: list[P
                                                                 if k != "dataset"}}
     if cfg.hybrid != "auto":
         settings.pop("auto_hybrid_cos_thresh")
+    settings["keep_float"] = cfg.keep_float
     return RknnResult(rknn=rknn, outputs=[Path(p) for p in result["outputs"]],
                       toolkit_version=result["toolkit_version"], timings_s=result["timings_s"], log=work / "rknn.log",
                       analysis_dir=Path(result["analysis_dir"]) if result.get("analysis_dir") else None,

@@ -69,18 +69,32 @@ def run(job):
               "error": None, "toolkit_version": _toolkit_version(), "numpy_version": np.__version__,
               "python": sys.version.split()[0], "timings_s": timings, "rknn": None, "outputs": [],
               "analysis_dir": None}
-    rknn = RKNN(verbose=bool(job.get("verbose", False)))
+    verbose = bool(job.get("verbose", False))
+    rknn = RKNN(verbose=verbose)
     try:
         cfg = job["config"]
-        _call("config", timings, rknn.config, mean_values=cfg["mean_values"], std_values=cfg["std_values"],
-              target_platform=cfg["target_platform"], quantized_dtype=cfg["quantized_dtype"],
-              quantized_algorithm=cfg["quantized_algorithm"], quantized_method=cfg["quantized_method"],
-              optimization_level=cfg["optimization_level"],
-              auto_hybrid_cos_thresh=cfg.get("auto_hybrid_cos_thresh", 0.98))
+        config = dict(mean_values=cfg["mean_values"], std_values=cfg["std_values"],
+                      target_platform=cfg["target_platform"], quantized_dtype=cfg["quantized_dtype"],
+                      quantized_algorithm=cfg["quantized_algorithm"], quantized_method=cfg["quantized_method"],
+                      optimization_level=cfg["optimization_level"],
+                      auto_hybrid_cos_thresh=cfg.get("auto_hybrid_cos_thresh", 0.98))
+        _call("config", timings, rknn.config, **config)
         _call("load_onnx", timings, rknn.load_onnx, model=job["onnx"])
         build = job["build"]
-        _call("build", timings, rknn.build, do_quantization=build["do_quantization"], dataset=build["dataset"],
-              auto_hybrid=build.get("auto_hybrid", False))
+        if build.get("float_ranges"):
+            # hybrid quantization: step 1 writes <model>.model/.data/.quantization.cfg into the working folder with
+            # the named [input, output] ranges in float16; step 2, on a fresh object, builds from those files
+            _call("build", timings, rknn.hybrid_quantization_step1, dataset=build["dataset"], proposal=False,
+                  custom_hybrid=build["float_ranges"])
+            rknn.release()
+            stem = os.path.splitext(os.path.basename(job["onnx"]))[0]
+            rknn = RKNN(verbose=verbose)
+            _call("config", timings, rknn.config, **config)
+            _call("build", timings, rknn.hybrid_quantization_step2, model_input=stem + ".model",
+                  data_input=stem + ".data", model_quantization_cfg=stem + ".quantization.cfg")
+        else:
+            _call("build", timings, rknn.build, do_quantization=build["do_quantization"], dataset=build["dataset"],
+                  auto_hybrid=build.get("auto_hybrid", False))
         _call("export_rknn", timings, rknn.export_rknn, job["rknn"])
         result["rknn"] = job["rknn"]
         sim = job.get("simulate")

@@ -39,10 +39,21 @@ def test_gate_fails_only_beyond_the_threshold():
     fp32 = Row("fp32", None, 80.0, 50.0)
     rows = rows_with_deltas(fp32, [Row("ort", None, 79.2, 49.0), Row("rknn", None, 78.5, 48.0)])
     assert [r.d_mAP50 for r in rows] == [None, -0.8, -1.5]
-    assert gate(rows, 1.0) == ["rknn loses 1.50 mAP50 points against FP32 (limit 1.00)"]
-    assert gate(rows, 2.0) == []
+    assert gate(rows, 1.0) == (["rknn loses 1.50 mAP50 points against FP32 (limit 1.00)"], [])
+    assert gate(rows, 2.0) == ([], [])
     table = format_table(rows, 10, "test")
     assert "rknn" in table and "-1.50" in table and "10 test images" in table
+
+
+def test_gate_fails_a_loss_over_the_limit_only_when_its_interval_excludes_zero():
+    fp32 = Row("fp32", None, 80.0, 50.0)
+    real = Row("real", None, 78.5, 48.0, d_mAP50_ci=[-2.4, -0.6])
+    noise = Row("noise", None, 78.5, 48.0, d_mAP50_ci=[-3.1, 0.2])
+    small = Row("small", None, 79.5, 49.0, d_mAP50_ci=[-0.9, -0.1])  # significant, but within the limit
+    failures, warnings = gate(rows_with_deltas(fp32, [real, noise, small]), 1.0)
+    assert failures == ["real loses 1.50 mAP50 points against FP32 (95 % interval -2.40 .. -0.60) (limit 1.00)"]
+    assert len(warnings) == 1 and warnings[0].startswith("noise loses 1.50") and "more test images" in warnings[0]
+    assert "-3.10 .. +0.20" in format_table([fp32, real, noise, small], 10, "test")
 
 
 @pytest.mark.parametrize("bad, match", [({"imgsz": 100}, "multiple of 32"), ({"ort": {"opset": 12}}, "opset 12"),

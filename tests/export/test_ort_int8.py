@@ -81,3 +81,38 @@ def test_an_unloadable_model_names_the_file(tmp_path):
     with pytest.raises(DataError, match="ONNX Runtime cannot load") as e:
         ort_int8.session(bad)
     assert str(bad) in str(e.value)
+
+
+def test_the_default_recipe_rounds_each_silu_once_and_leaves_the_head_tail_float(fp32_and_calib):
+    """SiLU (Sigmoid, Mul) and every convolution's output stay float, so each activation is rounded once, where
+    the next layer reads it; the head's last convolutions and what follows them are not quantized at all."""
+    import onnx
+
+    from dsops.export.graph import head_tail, silu_nodes
+
+    fp32, calib, tmp = fp32_and_calib
+    model = onnx.load(str(fp32))
+    silu = silu_nodes(model)
+    sigmoids = [n for n in model.graph.node if n.op_type == "Sigmoid"]
+    assert len(silu) == 2 * (len(sigmoids) - 3)  # every Sigmoid is a SiLU's but the three class-score sigmoids
+    tail = head_tail(model)
+    assert len(tail.convs) == 6 and {o for _, o in tail.ranges} == {o.name for o in model.graph.output}
+
+    def quantized_tensors(path):
+        g = onnx.load(str(path)).graph
+        return {n.input[0] for n in g.node if n.op_type == "QuantizeLinear"}
+
+    default, every = tmp / "default.onnx", tmp / "every.onnx"
+    ort_int8.quantize(fp32, default, calib, OrtConfig())
+    ort_int8.quantize(fp32, every, calib, OrtConfig(keep_float="none", silu="int8"))
+    producer = {o: n for n in model.graph.node for o in n.output}
+    q_default, q_every = quantized_tensors(default), quantized_tensors(every)
+    pre_activations = {s.input[0] for s in sigmoids if s.name in silu}  # conv outputs a SiLU reads
+    sigmoid_outputs = {s.output[0] for s in sigmoids}
+    assert len(pre_activations) > 30
+    assert q_every & pre_activations and q_every & sigmoid_outputs       # ORT's own default rounds both
+    assert not q_default & (pre_activations | sigmoid_outputs)
+    assert not q_default & {o.name for o in model.graph.output}
+    # what the next convolution reads, the SiLU's product, is still rounded: the model is INT8 where the NPU is
+    silu_outputs = {producer[t].output[0] for t in q_default if t in producer and producer[t].op_type == "Mul"}
+    assert len(silu_outputs) > 30
