@@ -1,6 +1,7 @@
 """`dsops run PIPELINE.yaml`: run the stages whose params, code or inputs changed since the lock file."""
 from __future__ import annotations
 
+import contextlib
 import logging
 import sys
 
@@ -49,8 +50,10 @@ def run(args) -> int:
     try:
         pipeline = load_pipeline(args.pipeline, workdir=args.workdir)
         show = not (args.no_progress or args.json) and sys.stderr.isatty()
-        result = run_pipeline(pipeline, force=tuple(args.force), until=args.until, dry_run=args.dry_run,
-                              show_progress=show)
+        # with --json, stdout carries one JSON document: what a stage prints (the trainer's epochs) goes to stderr
+        with contextlib.redirect_stdout(sys.stderr) if args.json else contextlib.nullcontext():
+            result = run_pipeline(pipeline, force=tuple(args.force), until=args.until, dry_run=args.dry_run,
+                                  show_progress=show)
     finally:
         logger.removeHandler(handler)
         logger.setLevel(old_level)
