@@ -68,3 +68,23 @@ def one_torch_thread():
     torch.set_num_threads(1)
     yield
     torch.set_num_threads(before)
+
+
+def rknn_python() -> Path | None:
+    """The RKNN Toolkit 2 interpreter: $DSOPS_RKNN_PYTHON, else the `dsops rknn setup` environment."""
+    from dsops.export.rknn_env import env_path, env_python
+
+    explicit = os.environ.get("DSOPS_RKNN_PYTHON")
+    if explicit:
+        return Path(explicit)
+    p = env_python(env_path())
+    return p if p.is_file() else None
+
+
+@pytest.fixture(scope="session")
+def rknn_py() -> Path:
+    p = rknn_python()
+    if p is None:
+        pytest.skip("no RKNN Toolkit 2 environment: run `dsops rknn setup` (CI builds or restores "
+                    ".dsops/rknn-env) or set DSOPS_RKNN_PYTHON")
+    return p

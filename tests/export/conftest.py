@@ -1,7 +1,6 @@
 """Fixtures for the export tests: a split manifest of small real images, and the RKNN environment (or a skip)."""
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
@@ -35,26 +34,6 @@ def split_manifest(tmp_path_factory) -> Path:
     path = root / "manifest.jsonl"
     Manifest("toy", ["a", "b", "c"], [Source("toy", str(root), "yolo")], samples).write(path)
     return path
-
-
-def rknn_python() -> Path | None:
-    """The RKNN Toolkit 2 interpreter: $DSOPS_RKNN_PYTHON, else the `dsops rknn setup` environment."""
-    from dsops.export.rknn_env import env_path, env_python
-
-    explicit = os.environ.get("DSOPS_RKNN_PYTHON")
-    if explicit:
-        return Path(explicit)
-    p = env_python(env_path())
-    return p if p.is_file() else None
-
-
-@pytest.fixture(scope="session")
-def rknn_py() -> Path:
-    p = rknn_python()
-    if p is None:
-        pytest.skip("no RKNN Toolkit 2 environment: run `dsops rknn setup` (CI builds or restores "
-                    ".dsops/rknn-env) or set DSOPS_RKNN_PYTHON")
-    return p
 
 
 IMGSZ = 160  # boxes of 15-115 px at the network input
