@@ -11,9 +11,9 @@ name: quickstart
 stages:
   synth:
     kind: synth
-    description: LabelImg-style VOC + YOLO labels and exact truth for 400 synthetic 640x480 frames
+    description: LabelImg-style VOC + YOLO labels and exact truth for 800 synthetic 640x480 frames
     params:                    # schemas/synth.schema.json
-      num_images: 400
+      num_images: 800          # 288 train, 32 val, ~480 test: a test split large enough for the INT8 gate
       camera: synth-vga        # 640x480, 4 mm lens, 2.9 um pixels
       classes: [drone1, drone2, drone3]
       max_objects: 3
@@ -53,7 +53,10 @@ stages:
     params:                    # schemas/stage-split.schema.json
       seed: 0
       subsets:
-        custom: {test: 0.2, val: 0.1}   # the paper's 80/20 custom-target proportion; val (calibration) from train
+        # train stays at the 288 frames a 2-core CPU trains in minutes; the other frames are rendered for the test
+        # split, so the INT8 gate's bootstrap interval (about +-0.5 mAP50 points at ~480 images) is narrower than
+        # its 1-point limit. val (calibration, in-training validation) is 10 % of what stays for train.
+        custom: {test: 0.6, val: 0.1}
     outputs:
       manifest: split/manifest.jsonl
       report: split/report.json
