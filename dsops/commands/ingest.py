@@ -14,6 +14,13 @@ examples:
       --subset generalization --class-map classmap.yaml -o dronenet.jsonl
   dsops ingest labels/ --format voc --images images/ --subset custom -o custom.jsonl
   dsops ingest --config ingest.yaml -o all.jsonl
+  dsops ingest labelimg/ --subset custom -o m.jsonl      # labelimg/{train,val,test}/: the folders' split is kept
+  dsops ingest val_extra/ --split val -o extra.jsonl      # one source, all in val
+
+Symbolic links you made in the tree (split folders linking to the photos, DVC's cache.type symlink) are followed
+and recorded as named; a dangling link is an error finding (link-dangling) for its image, which is quarantined.
+Names written inside annotation files never leave the dataset root (path-escapes-root). Exit 1 when no image is
+accepted (no manifest is written then).
 """
 
 
@@ -27,6 +34,12 @@ def add_source_arguments(p) -> None:
     p.add_argument("--classes", help="class-names file (YOLO classes.txt, darknet .names)")
     p.add_argument("--labels", help="darknet: folder of the YOLO label files")
     p.add_argument("--subset", choices=["custom", "generalization"], help="subset tag for these sources")
+    p.add_argument("--split", choices=["train", "val", "test"],
+                   help="the split every image of these sources is in (a folder of train/ val/ test/ folders "
+                        "needs none: each folder's split is taken from its name)")
+    p.add_argument("--no-follow-links", dest="follow_links", action="store_false",
+                   help="refuse files whose symlink leads out of the dataset root (default: follow links you made; "
+                        "names written in annotation files never leave the root)")
     p.add_argument("--name", help="dataset name (default: the first source's folder name)")
     p.add_argument("--class-map", help="class map YAML (rename / merge / drop / classes)")
     p.add_argument("--config", help="ingest config YAML (schemas/ingest.schema.json) instead of SOURCE options")
@@ -56,12 +69,14 @@ def config_from_args(args):
     else:
         if not args.sources:
             raise UsageError("no SOURCE given", fix="name an annotation folder or file, or pass --config FILE")
-        specs = [SourceSpec(s, args.format, args.subset, args.images, args.classes, args.labels)
+        specs = [SourceSpec(s, args.format, args.subset, args.images, args.classes, args.labels, split=args.split)
                  for s in args.sources]
         cm = ClassMap.load(args.class_map) if args.class_map else None
         cfg = IngestConfig(args.name or "", specs, cm)  # no name: the first source's name
     if args.header_only:
         cfg.decode = False
+    if not args.follow_links:
+        cfg.follow_links = False
     return cfg
 
 
@@ -74,10 +89,15 @@ def run(args) -> int:
     manifest, report = run_ingest(cfg)
     out = Path(args.output)
     report_path = Path(args.report) if args.report else out.with_name(out.name.rsplit(".", 1)[0] + ".report.json")
-    manifest.write(out)
     report.write(report_path)
-    doc = {"manifest": str(out), "version": manifest.version, "report": str(report_path), **report.counts(),
-           "balanced": report.balanced}
-    emit(args, doc, report.summary() + f"\nwrote {out} (version {manifest.version}) and {report_path}")
+    accepted = report.images_accepted > 0
+    if accepted:  # an empty manifest would only fail later, far from the cause: none is written
+        manifest.write(out)
+    doc = {"manifest": str(out) if accepted else None, "version": manifest.version if accepted else None,
+           "report": str(report_path), **report.counts(), "balanced": report.balanced}
+    tail = (f"wrote {out} (version {manifest.version}) and {report_path}" if accepted else
+            f"error: no image was accepted ({report.images_seen} seen, {report.images_quarantined} quarantined); "
+            f"{out} not written; the reasons are in {report_path}")
+    emit(args, doc, report.summary() + "\n" + tail)
     failed = args.strict and (report.images_quarantined or report.boxes_dropped)
-    return 1 if failed or not report.balanced else 0
+    return 1 if failed or not accepted or not report.balanced else 0

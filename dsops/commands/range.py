@@ -83,10 +83,10 @@ def _measurements(rows, base, model, imgsz=None):
             from dsops.deploy.runtime import load_backend
 
             backend = load_backend(model, imgsz)
-        from dsops.deploy.detect import _read_rgb
+        from dsops.core.image import read_image
 
         img_path = Path(base) / r["image"]
-        dets = backend.detect(_read_rgb(img_path), conf=0.1)
+        dets = backend.detect(read_image(img_path), conf=0.1)
         names = backend.names
         idx = [k for k in range(len(dets)) if "cls" not in r or names[int(dets.cls[k])] == r["cls"]]
         if not idx:

@@ -18,6 +18,7 @@ import numpy as np
 
 from dsops.core.cpus import usable_cores
 from dsops.core.errors import DataError
+from dsops.core.image import ImageError, read_image
 from dsops.core.manifest import Manifest
 from dsops.core.types import Sample
 from dsops.curate import phash, verify
@@ -101,12 +102,7 @@ def verify_candidates(manifest: Manifest, candidates: list[NearPair], min_inlier
     samples = manifest.samples
 
     def features(i: int) -> verify.Features:
-        path = manifest.image_path(samples[i])
-        gray = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
-        if gray is None:
-            raise DataError("image cannot be decoded", file=str(path),
-                            fix="re-run `dsops ingest` (it quarantines unreadable images) or remove the file")
-        return verify.features(gray)
+        return verify.features(read_image(manifest.image_path(samples[i]), "gray"))
 
     def ordered(p: NearPair) -> tuple[int, int, bool]:
         # Checks are stored in sha order (smaller sha first), so one entry serves either sample order.
@@ -297,7 +293,10 @@ def contact_sheet(manifest: Manifest, pairs: list[tuple[str, str, str]], path: s
     for a, b, caption in pairs[:max_rows]:
         tiles = []
         for key in (a, b):
-            img = cv2.imread(str(manifest.image_path(by_key[key])), cv2.IMREAD_COLOR)
+            try:
+                img = read_image(manifest.image_path(by_key[key]), "bgr")
+            except ImageError:
+                img = None  # a sheet of pairs still draws; the missing tile is black
             tiles.append(cv2.resize(img, (w, h), interpolation=cv2.INTER_AREA) if img is not None
                          else np.zeros((h, w, 3), np.uint8))
         row = np.hstack([tiles[0], np.full((h, 4, 3), 255, np.uint8), tiles[1]])

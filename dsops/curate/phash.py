@@ -61,13 +61,9 @@ def image_hashes(gray: np.ndarray) -> np.ndarray:
 
 
 def hash_file(path: str | os.PathLike) -> np.ndarray:
-    import cv2
+    from dsops.core.image import read_image
 
-    gray = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
-    if gray is None:
-        raise DataError("image cannot be decoded", file=str(path),
-                        fix="re-run `dsops ingest` (it quarantines unreadable images) or remove the file")
-    return image_hashes(gray)
+    return image_hashes(read_image(path, "gray"))
 
 
 class DedupeCache:

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dsops.core.image import read_image
 from dsops.core.io import sha256_file
 from dsops.core.manifest import Manifest
 from dsops.core.types import Box, Sample, Source
@@ -82,7 +83,7 @@ def plant(manifest: Manifest, out_dir: str | os.PathLike, count: int, *, seed: i
         if len(added) == count:
             break
         s = manifest.samples[int(idx)]
-        img = cv2.imread(str(manifest.image_path(s)), cv2.IMREAD_COLOR)
+        img = read_image(manifest.image_path(s), "bgr")
         if len(verify.features(cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)).points) < verify.FEATURELESS:
             continue
         name = transforms[len(added) % len(transforms)]

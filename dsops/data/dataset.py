@@ -16,6 +16,7 @@ from torch.utils.data import Dataset
 
 from dsops.core.cpus import usable_cores
 from dsops.core.errors import DataError
+from dsops.core.image import read_image
 from dsops.core.manifest import Manifest
 from dsops.core.types import Sample
 from dsops.data.letterbox import fit_long_side, pad_to_square, resize_to
@@ -24,19 +25,6 @@ from dsops.data.mosaic import mosaic4
 
 def item_seed(seed: int, epoch: int, index: int) -> int:
     return int(np.random.SeedSequence([seed, epoch, index]).generate_state(1)[0])
-
-
-_REDUCED = {1: cv2.IMREAD_COLOR, 2: cv2.IMREAD_REDUCED_COLOR_2, 4: cv2.IMREAD_REDUCED_COLOR_4,
-            8: cv2.IMREAD_REDUCED_COLOR_8}
-
-
-def read_rgb(path: Path, reduce: int = 1) -> np.ndarray:
-    """Decode to RGB as the pixels are stored: boxes are drawn on those (LabelImg ignores EXIF orientation, and so
-    does ingest). ``reduce`` 2/4/8 lets libjpeg decode a JPEG straight at 1/reduce scale (DCT scaling)."""
-    img = cv2.imread(str(path), _REDUCED[reduce] | cv2.IMREAD_IGNORE_ORIENTATION)
-    if img is None:
-        raise DataError("cannot decode image", file=str(path), fix="re-run `dsops validate`; the file may be corrupt")
-    return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
 
 
 def jpeg_reduction(width: int, height: int, imgsz: int) -> int:
@@ -81,7 +69,7 @@ class DetectionDataset(Dataset):
             return self._cache[i]
         s, path = self.samples[i], self.paths[i]
         k = jpeg_reduction(s.width, s.height, self.imgsz) if path.suffix.lower() in (".jpg", ".jpeg") else 1
-        img = read_rgb(path, k)
+        img = read_image(path, "rgb", k)  # the one reader: stored pixels (EXIF ignored), DCT-scaled for JPEG
         if img.shape[:2] != (-(-s.height // k), -(-s.width // k)):
             raise DataError(f"image is {img.shape[1]}x{img.shape[0]} (decoded at 1/{k}), the manifest says "
                             f"{s.width}x{s.height}", file=str(path), fix="re-ingest: the file changed since")

@@ -20,6 +20,7 @@ from typing import Callable, Iterator
 import numpy as np
 
 from dsops.core.errors import UsageError
+from dsops.core.image import read_image  # the one reader (stored pixels, EXIF ignored), as training reads them
 from dsops.deploy.camera import Camera
 from dsops.deploy.ranging import Ranger
 from dsops.deploy.refine import RefineConfig, refine
@@ -47,15 +48,6 @@ class Source:
     close: Callable[[], None] = lambda: None
 
 
-def _read_rgb(path: Path) -> np.ndarray:
-    import cv2
-
-    bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
-    if bgr is None:
-        raise UsageError("cannot read image", file=str(path), fix="check the file is a valid image")
-    return bgr[..., ::-1].copy()
-
-
 def open_source(spec: str | os.PathLike, fps: float = 30.0) -> Source:
     """An image, a folder of images, a video file, or a camera index ("0")."""
     import cv2
@@ -74,12 +66,12 @@ def open_source(spec: str | os.PathLike, fps: float = 30.0) -> Source:
         if not files:
             raise UsageError("no images in folder", file=str(path),
                              fix=f"expected files ending {', '.join(IMAGE_EXTS)}")
-        gen = (Frame(i, i / fps, p.name, _read_rgb(p)) for i, p in enumerate(files))
+        gen = (Frame(i, i / fps, p.name, read_image(p)) for i, p in enumerate(files))
         return Source("folder", gen, len(files), fps)
     if not path.is_file():
         raise UsageError("source not found", file=str(path), fix="pass an image, a folder, a video or a camera index")
     if path.suffix.lower() in IMAGE_EXTS:
-        return Source("image", iter([Frame(0, 0.0, path.name, _read_rgb(path))]), 1, fps)
+        return Source("image", iter([Frame(0, 0.0, path.name, read_image(path))]), 1, fps)
     if path.suffix.lower() in VIDEO_EXTS:
         cap = cv2.VideoCapture(str(path))
         if not cap.isOpened():

@@ -14,7 +14,7 @@ import torch
 
 from dsops.core.manifest import Manifest
 from dsops.core.types import Sample
-from dsops.data.dataset import read_rgb
+from dsops.core.image import read_image
 from dsops.inference import Detections, letterbox, postprocess_decoded
 
 Backend = Callable[[np.ndarray], np.ndarray]
@@ -65,7 +65,7 @@ def predict(model_or_backend, manifest: Manifest, samples: list[Sample], imgsz: 
         t0 = time.perf_counter()
         imgs, boxes = [], []
         for s in part:
-            img, lb = letterbox(read_rgb(manifest.image_path(s)), imgsz)
+            img, lb = letterbox(read_image(manifest.image_path(s)), imgsz)
             imgs.append(img)
             boxes.append(lb)
         x = np.stack(imgs)

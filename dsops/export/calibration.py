@@ -59,12 +59,9 @@ def stratum(sample: Sample, brightness_bin: int, imgsz: int) -> tuple[str, str, 
 
 
 def mean_brightness(path: Path) -> float:
-    import cv2
+    from dsops.core.image import read_image
 
-    img = cv2.imread(str(path), cv2.IMREAD_REDUCED_GRAYSCALE_4)  # a quarter-size decode is plenty for a mean
-    if img is None:
-        raise DataError("cannot decode image", file=str(path), fix="re-run `dsops validate`; the file may be corrupt")
-    return float(img.mean())
+    return float(read_image(path, "gray", 4).mean())  # a quarter-size decode is plenty for a mean
 
 
 def select_stratified(manifest: Manifest, pool: list[Sample], count: int, seed: int, imgsz: int) -> list[Sample]:

@@ -37,7 +37,7 @@ def prepare(manifest: Manifest, samples: list[Sample], imgsz: int, folder: Path,
             verify_sha256: bool = False) -> list[PreparedImage]:
     """Letterbox each sample's image to ``imgsz`` and save it under ``folder`` as ``NNNN.npy``."""
     from dsops.core.io import sha256_file
-    from dsops.data.dataset import read_rgb  # the decoder training and evaluation use
+    from dsops.core.image import read_image  # the decoder training and evaluation use
 
     folder.mkdir(parents=True, exist_ok=True)
     out = []
@@ -49,7 +49,7 @@ def prepare(manifest: Manifest, samples: list[Sample], imgsz: int, folder: Path,
         if verify_sha256 and sha256_file(path) != s.sha256:
             raise DataError("image bytes differ from the manifest's sha256 (the file changed after ingest)",
                             file=str(path), fix="re-run `dsops ingest` so the manifest matches the data")
-        img, lb = letterbox(read_rgb(path), imgsz)
+        img, lb = letterbox(read_image(path), imgsz)
         array = folder / f"{i:04d}.npy"
         np.save(array, np.ascontiguousarray(img.transpose(2, 0, 1)[None]))  # (1, 3, H, W) uint8
         out.append(PreparedImage(s.key, str(path), s.sha256, array, lb))

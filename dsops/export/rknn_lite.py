@@ -2,7 +2,8 @@
 post-processing as every other backend (dsops.inference).
 
 This module runs on the board (aarch64 Linux, Python 3.8-3.12), not on the exporting host. It needs only numpy,
-OpenCV, rknn-toolkit-lite2 (which brings librknnrt.so's Python binding) and dsops' numpy-only inference package:
+OpenCV, rknn-toolkit-lite2 (which brings librknnrt.so's Python binding), dsops' numpy-only inference package and
+its one image reader (dsops.core.image):
 
     pip install rknn-toolkit-lite2 numpy opencv-python-headless
     pip install --no-deps dsops            # or put the dsops source folder on PYTHONPATH
@@ -64,7 +65,7 @@ def imgsz_from_export(model: Path) -> int | None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    import cv2
+    from dsops.core.image import ImageError, read_image
 
     ap = argparse.ArgumentParser(prog="python -m dsops.export.rknn_lite", description=__doc__.splitlines()[0])
     ap.add_argument("model", type=Path)
@@ -77,11 +78,12 @@ def main(argv: list[str] | None = None) -> int:
     det = RknnLiteDetector(args.model, args.imgsz, args.core_mask, args.conf, args.iou)
     try:
         for path in args.images:
-            bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
-            if bgr is None:
-                print(f"{path}: cannot decode image", file=sys.stderr)
+            try:
+                rgb = read_image(path)  # the one reader: the pixels as training saw them (EXIF ignored)
+            except ImageError as e:
+                print(e, file=sys.stderr)
                 return 1
-            d = det(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB))
+            d = det(rgb)
             print(json.dumps({"image": str(path), "detections": [
                 {"cls": int(c), "conf": round(float(s), 4), "xyxy": [round(float(v), 1) for v in b]}
                 for b, s, c in zip(d.xyxy, d.conf, d.cls)]}))

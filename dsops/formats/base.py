@@ -58,6 +58,10 @@ class Layout:
     images: Path                      # folder the images are looked up in
     classes_file: Path | None = None
     labels: Path | None = None        # darknet: folder of the YOLO txt files
+    # Follow symbolic links the user made in the tree (symlink farms, DVC's cache.type symlink). Names written
+    # inside annotation files are checked lexically either way (no absolute path, no ``..``); False also refuses
+    # any file whose link resolves outside the root (the strict rule, ``--no-follow-links``).
+    follow_links: bool = True
 
     def rel(self, path: Path | str) -> str:
         s, prefix = str(path), str(self.root).rstrip(os.sep) + os.sep
@@ -88,18 +92,40 @@ def list_images(folder: Path, *, recursive: bool = False) -> list[Path]:
     return sorted(out, key=str)
 
 
-def inside(root: Path, path: Path) -> bool:
-    """True when ``path`` (symlinks resolved) lies inside ``root`` (resolved)."""
-    real_root = os.path.realpath(root)
-    real = os.path.realpath(path)
-    return real == real_root or real.startswith(real_root.rstrip(os.sep) + os.sep)
+def _under(root: str, path: str) -> bool:
+    return path == root or path.startswith(root.rstrip(os.sep) + os.sep)
 
 
-def safe_child(folder: Path, name: str) -> Path | None:
+def inside(root: Path, path: Path, *, follow_links: bool = False) -> bool:
+    """True when ``path`` lies inside ``root``. ``follow_links=False`` (strict): both with symlinks resolved, so a
+    link pointing out of the root is outside. ``follow_links=True``: as the path is spelled (normalized, ``..``
+    applied, links not resolved), so a link the user placed in the tree counts as where it sits."""
+    if follow_links:
+        return _under(os.path.normpath(os.path.abspath(root)), os.path.normpath(os.path.abspath(path)))
+    return _under(os.path.realpath(root), os.path.realpath(path))
+
+
+def dangling(path: Path) -> str | None:
+    """The target of ``path`` when it is a symbolic link to nothing (else None)."""
+    if os.path.islink(path) and not os.path.exists(path):
+        try:
+            return os.readlink(path)
+        except OSError:
+            return "?"
+    return None
+
+
+def dangling_message(path: Path, rel: str) -> str:
+    return (f"{rel} is a symbolic link to {dangling(path)}, which does not exist "
+            f"(resolved: {os.path.realpath(path)})")
+
+
+def safe_child(folder: Path, name: str, *, follow_links: bool = True) -> Path | None:
     """``folder / name`` when ``name`` is a plain relative path that stays inside ``folder``; else None.
 
     Annotation files are untrusted: a name that is absolute or climbs with ``..`` is refused before any
-    file-system access, and a symlink pointing out of the folder is refused after resolving it.
+    file-system access. A symlink the user made at that place is followed, unless ``follow_links`` is False,
+    in which case a link resolving out of the folder is refused too.
     """
     if not name or "\x00" in name:
         return None
@@ -107,7 +133,7 @@ def safe_child(folder: Path, name: str) -> Path | None:
     if p.is_absolute() or name.startswith(("/", "\\")) or (len(name) > 1 and name[1] == ":") or ".." in p.parts:
         return None
     cand = folder / p
-    if (cand.exists() or cand.is_symlink()) and not inside(folder, cand):
+    if not follow_links and (cand.exists() or cand.is_symlink()) and not inside(folder, cand):
         return None
     return cand
 
@@ -115,7 +141,7 @@ def safe_child(folder: Path, name: str) -> Path | None:
 def find_image_by_stem(folder: Path, stem: str) -> Path | None:
     for ext in IMAGE_EXTS + tuple(e.upper() for e in IMAGE_EXTS):
         cand = folder / (stem + ext)
-        if cand.exists():
+        if cand.exists() or cand.is_symlink():
             return cand
     return None
 
@@ -125,7 +151,8 @@ def iter_files(folder: Path, suffix: str, *, exclude: tuple[str, ...] = ()) -> I
         yield folder
         return
     for p in sorted(folder.iterdir(), key=str):
-        if p.is_file() and p.name.lower().endswith(suffix) and p.name not in exclude and not p.name.startswith("."):
+        # a dangling link is yielded too: the reader files it (link-dangling) instead of losing the file silently
+        if (p.is_file() or p.is_symlink()) and p.name.lower().endswith(suffix) and p.name not in exclude and not p.name.startswith("."):
             yield p
 
 

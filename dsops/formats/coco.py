@@ -103,11 +103,11 @@ def read(layout: Layout, report: Report) -> Iterator[Entry]:
     for i, im in enumerate(d["images"]):
         el = f"images[{i}]"
         name = im.get("file_name") if isinstance(im, dict) else None
-        img = safe_child(layout.images, name) if isinstance(name, str) else None
+        img = safe_child(layout.images, name, follow_links=layout.follow_links) if isinstance(name, str) else None
         if isinstance(name, str) and img is None:
             report("path-escapes-root", rel, f"{el}.file_name {name!r} leaves the image folder; not followed",
                    element=el)
-        image = layout.rel(img) if img is not None and img.exists() else None
+        image = layout.rel(img) if img is not None and (img.exists() or img.is_symlink()) else None
         boxes = []
         for j, a in by_image.get(im.get("id") if isinstance(im, dict) else None, []):
             ael = f"annotations[{j}]"

@@ -109,11 +109,11 @@ def read(layout: Layout, report: Report) -> Iterator[Entry]:
                 report("createml-malformed", rel, f"{el} has no \"image\" name", element=el)
                 yield Entry(None, rel, [RawBox(label=None, element=el, drop="createml-malformed")])
                 continue
-            img = safe_child(layout.images, name)
+            img = safe_child(layout.images, name, follow_links=layout.follow_links)
             if img is None:
                 report("path-escapes-root", rel, f"{el}.image {name!r} points outside the image folder; "
                        "it is not followed", element=el)
-            image = layout.rel(img) if img is not None and img.exists() else None
+            image = layout.rel(img) if img is not None and (img.exists() or img.is_symlink()) else None
             boxes = _boxes(it.get("annotations", []), rel, el, image, report)
             if image is not None:
                 claimed.add(image)

@@ -44,7 +44,7 @@ def _basename(entry: str) -> str:
     return (PureWindowsPath(entry) if "\\" in entry else PurePosixPath(entry)).name
 
 
-def resolve_list(path: Path, root: Path, report: Report, *, rel_to: Path | None = None
+def resolve_list(path: Path, root: Path, report: Report, *, rel_to: Path | None = None, follow_links: bool = True
                  ) -> list[tuple[int, str, Path | None]]:
     """(line, text, resolved image under ``root`` or None) for every entry; findings go to ``report`` with the
     list's path relative to ``rel_to`` (default ``root``)."""
@@ -64,11 +64,11 @@ def resolve_list(path: Path, root: Path, report: Report, *, rel_to: Path | None 
         direct = None
         p = Path(s)
         if p.is_absolute():
-            if p.exists() and inside(root, p):
+            if (p.exists() or p.is_symlink()) and inside(root, p, follow_links=follow_links):
                 direct = p
         else:
-            direct = safe_child(root, s[2:] if s.startswith("./") else s)
-            if direct is not None and not direct.exists():
+            direct = safe_child(root, s[2:] if s.startswith("./") else s, follow_links=follow_links)
+            if direct is not None and not (direct.exists() or direct.is_symlink()):
                 direct = None
         if direct is not None:
             out.append((i, s, direct))
@@ -130,7 +130,8 @@ def read(layout: Layout, report: Report) -> Iterator[Entry]:
     names = classes(layout)
     yolo.read_classes(layout.classes_file, report, layout.rel(layout.classes_file))
     seen: set[str] = set()
-    for line, text, img in resolve_list(layout.annotations, layout.images, report, rel_to=layout.root):
+    for line, text, img in resolve_list(layout.annotations, layout.images, report, rel_to=layout.root,
+                                        follow_links=layout.follow_links):
         if img is None:
             continue
         image = layout.rel(img)
@@ -140,7 +141,7 @@ def read(layout: Layout, report: Report) -> Iterator[Entry]:
             continue
         seen.add(image)
         lab = _label_for(img, layout)
-        if not lab.is_file():
+        if not (lab.is_file() or lab.is_symlink()):  # a dangling label link is read, and filed, below
             yield Entry(image)
             continue
         rel = layout.rel(lab)

@@ -12,14 +12,15 @@ from typing import Iterator
 
 from dsops.core.errors import DataError
 from dsops.formats import yolo
-from dsops.formats.base import Entry, Layout, Report, is_image_name, is_other_image_name, list_images, safe_child
+from dsops.formats.base import (Entry, Layout, Report, inside, is_image_name, is_other_image_name, list_images,
+                                safe_child)
 
 NAME = "ultralytics"
 SPLITS = {"train": "train", "val": "val", "test": "test"}
 YAML_NAMES = ("data.yaml", "data.yml", "dataset.yaml")
 
 
-def _yaml_file(path: Path) -> Path | None:
+def yaml_file(path: Path) -> Path | None:
     if path.is_file() and path.suffix.lower() in (".yaml", ".yml"):
         return path
     if path.is_dir():
@@ -28,7 +29,7 @@ def _yaml_file(path: Path) -> Path | None:
 
 
 def detect(path: Path) -> bool:
-    y = _yaml_file(path)
+    y = yaml_file(path)
     if y is None:
         return False
     import yaml
@@ -61,7 +62,7 @@ def _root(yaml_path: Path, d: dict) -> tuple[Path, str | None]:
 
 
 def layout(path: Path, images=None, classes=None, labels=None) -> Layout:
-    y = _yaml_file(Path(path))
+    y = yaml_file(Path(path))
     if y is None:
         raise DataError("no data.yaml found", file=str(path), fix="point at the data.yaml of the dataset")
     y = Path(os.path.abspath(y))
@@ -104,11 +105,12 @@ def label_path(image: Path) -> Path:
     return Path(s.rsplit(".", 1)[0] + ".txt")
 
 
-def _split_images(root: Path, spec, rel_yaml: str, report: Report) -> list[Path]:
+def _split_images(root: Path, spec, rel_yaml: str, report: Report, follow_links: bool = True) -> list[Path]:
     out: list[Path] = []
     for item in spec if isinstance(spec, list) else [spec]:
-        p = safe_child(root, str(item)) if not Path(str(item)).is_absolute() else Path(str(item))
-        if p is None or not str(os.path.realpath(p)).startswith(os.path.realpath(root)):
+        p = (safe_child(root, str(item), follow_links=follow_links) if not Path(str(item)).is_absolute()
+             else Path(str(item)))
+        if p is None or not inside(root, p, follow_links=follow_links):
             report("path-escapes-root", rel_yaml, f"split entry {item!r} is outside the dataset root {root}; "
                    "not followed")
             continue
@@ -119,7 +121,7 @@ def _split_images(root: Path, spec, rel_yaml: str, report: Report) -> list[Path]
                 s = line.strip()
                 if not s:
                     continue
-                q = safe_child(root, s[2:] if s.startswith("./") else s)
+                q = safe_child(root, s[2:] if s.startswith("./") else s, follow_links=follow_links)
                 if q is None:
                     report("path-escapes-root", Path(os.path.relpath(p, root)).as_posix(),
                            f"{s!r} leaves the dataset root; not followed", line=i)
@@ -144,7 +146,7 @@ def read(layout: Layout, report: Report) -> Iterator[Entry]:
     same_train_val = split_dirs.get("train") is not None and split_dirs.get("train") == split_dirs.get("val")
     for key, spec in split_dirs.items():
         split = None if same_train_val else SPLITS[key]
-        for img in _split_images(layout.root, spec, rel_yaml, report):
+        for img in _split_images(layout.root, spec, rel_yaml, report, layout.follow_links):
             image = layout.rel(img)
             if image in seen:
                 if seen[image] != key and not same_train_val:
@@ -153,7 +155,7 @@ def read(layout: Layout, report: Report) -> Iterator[Entry]:
                 continue
             seen[image] = key
             lab = label_path(img)
-            if not lab.is_file():
+            if not (lab.is_file() or lab.is_symlink()):  # a dangling label link is read, and filed, below
                 yield Entry(image, split=split)
                 continue
             rel = layout.rel(lab)

@@ -18,8 +18,8 @@ from typing import Iterable, Iterator, Sequence
 from dsops.core.io import atomic_write_bytes
 from dsops.core.types import Box
 from dsops.formats import safexml
-from dsops.formats.base import (Entry, Layout, RawBox, Report, find_image_by_stem, flat_layout, iter_files,
-                                list_images, safe_child)
+from dsops.formats.base import (Entry, Layout, RawBox, Report, dangling, dangling_message, find_image_by_stem,
+                                flat_layout, iter_files, list_images, safe_child)
 
 NAME = "voc"
 SUFFIX = ".xml"
@@ -97,8 +97,11 @@ def detect(path: Path) -> bool:
 
 
 def _looks_voc(path: Path) -> bool:
-    with open(path, "rb") as f:
-        return b"<annotation" in f.read(4096)
+    try:
+        with open(path, "rb") as f:
+            return b"<annotation" in f.read(4096)
+    except OSError:  # a dangling link: the reader files it
+        return False
 
 
 def _number(text: str | None) -> float | None:
@@ -125,6 +128,12 @@ def read_file(xml_path: Path, rel: str, report: Report, image: str | None = None
     try:
         data = xml_path.read_bytes()
         root = safexml.parse(data)
+    except OSError as e:
+        if dangling(xml_path):
+            report("link-dangling", rel, dangling_message(xml_path, rel), image=image)
+        else:
+            report("annotation-unreadable", rel, f"cannot read the file: {e.strerror or e}", image=image)
+        return None
     except safexml.XMLForbidden as e:
         report("xml-dtd-forbidden", rel, f"the file declares {e.what}; it is refused and never expanded",
                line=e.line, image=image)
@@ -214,12 +223,12 @@ def _by_filename(filename: str | None, layout: Layout, xml_path: Path, rel: str,
         return None
     found = None
     for folder in dict.fromkeys((layout.images, xml_path.parent)):
-        img = safe_child(folder, filename)
+        img = safe_child(folder, filename, follow_links=layout.follow_links)
         if img is None:
             report("path-escapes-root", rel, f"<filename> {filename!r} points outside {layout.rel(folder) or '.'}; "
                    "it is not followed")
             return None
-        if img.exists():
+        if img.exists() or img.is_symlink():  # a dangling link is found too: the image check files it
             found = img
             break
     return found

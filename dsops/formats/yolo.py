@@ -15,7 +15,8 @@ from typing import Iterable, Iterator, Sequence
 from dsops.core.errors import DataError
 from dsops.core.io import atomic_write_text
 from dsops.core.types import Box
-from dsops.formats.base import Entry, Layout, RawBox, Report, flat_layout, iter_files, list_images
+from dsops.formats.base import (Entry, Layout, RawBox, Report, dangling, dangling_message, flat_layout, iter_files,
+                                list_images)
 from dsops.formats.voc import labelimg_bndbox
 
 NAME = "yolo"
@@ -130,6 +131,13 @@ def parse_lines(text: str, classes: Sequence[str], rel: str, report: Report, ima
 def read_label_file(path: Path, classes: Sequence[str], rel: str, report: Report, image: str | None):
     try:
         text = path.read_bytes().decode("utf-8-sig")
+    except OSError as e:
+        # the image's boxes are unknown: an error against it (quarantined), never a silent background image
+        if dangling(path):
+            report("link-dangling", rel, dangling_message(path, rel), image=image)
+            return [RawBox(label=None, drop="link-dangling")]
+        report("annotation-unreadable", rel, f"cannot read the file: {e.strerror or e}", image=image)
+        return [RawBox(label=None, drop="annotation-unreadable")]
     except UnicodeDecodeError as e:
         report("annotation-malformed", rel, f"not UTF-8 text ({e.reason})", image=image)
         return [RawBox(label=None, drop="annotation-malformed")]
@@ -155,7 +163,7 @@ def detect(path: Path) -> bool:
         return False
     if (path / CLASSES_FILE).is_file():
         return True
-    first = next(iter_files(path, SUFFIX), None)
+    first = next((p for p in iter_files(path, SUFFIX) if p.is_file()), None)
     if first is None:
         return False
     head = first.read_text(errors="replace").splitlines()[:1]

@@ -36,10 +36,13 @@ CODES: dict[str, Code] = {
                                      "rename it to the extension of its real type"),
     "image-exif-orientation": Code(W, "EXIF orientation is not 1; boxes are taken as drawn on the stored pixels "
                                       "(LabelImg shows them unrotated), loaders must ignore the EXIF rotation",
-                                   "bake the rotation into the pixels and re-check the boxes, or keep loaders on "
-                                   "IMREAD_IGNORE_ORIENTATION"),
+                                   "bake the rotation into the pixels and re-check the boxes; every dsops reader "
+                                   "(dsops.core.image) ignores the tag, so train and deploy see the same frame"),
     "image-duplicate": Code(W, "byte-identical to another image (same sha256); both kept and tagged "
                                "duplicate-of:<key>", "remove one copy, or let `dsops split` keep them together"),
+    "image-decode-warning": Code(W, "the image decodes, but the decoder reported damage (e.g. libjpeg's 'Corrupt "
+                                    "JPEG data: premature end of data segment'): part of it may be grey",
+                                 "look at the image; re-export or re-download it if it shows a grey band"),
     "image-without-annotation": Code(I, "no annotation file: kept as a background image", ""),
     "image-without-boxes": Code(I, "an annotation file with no boxes: kept as a background image", ""),
     "image-unreadable": Code(E, "the image cannot be opened (permissions, a broken link)", "check the file"),
@@ -48,8 +51,14 @@ CODES: dict[str, Code] = {
                           "re-run ingest so the manifest describes the files as they are"),
     "size-mismatch": Code(E, "the annotation's declared image size differs from the real image",
                           "re-save the annotation against this image (the boxes may belong to another size)"),
-    "path-escapes-root": Code(E, "a path leaves the dataset root (absolute, '..', or a symlink out); not followed",
-                              "keep images inside the dataset folder and refer to them by relative name"),
+    "path-escapes-root": Code(E, "a path written in an annotation or list file leaves the dataset root (absolute, "
+                                 "'..'), or, with --no-follow-links, a symlink points out of it; not followed",
+                              "refer to images by a relative name inside the dataset folder (a symlink you place "
+                              "there is followed unless --no-follow-links / follow_links: false)"),
+    "link-dangling": Code(E, "a symbolic link (image or annotation) whose target does not exist; the image it "
+                             "stands for is quarantined, never skipped silently",
+                          "restore the target or re-create the link (`ls -l` shows where it points; in a DVC "
+                          "repository `dvc checkout` restores the cache links)"),
     # annotation files
     "annotation-without-image": Code(E, "an annotation file whose image is not found; its boxes are dropped",
                                      "add the image, or delete the stale annotation"),
@@ -58,6 +67,8 @@ CODES: dict[str, Code] = {
     "annotation-malformed": Code(E, "a line or element cannot be read (field count, non-numeric, missing element)",
                                  "fix the line to `class cx cy w h` (YOLO) or the element (VOC/CreateML)"),
     "annotation-not-finite": Code(E, "a coordinate is NaN or infinite", "re-export the annotation"),
+    "annotation-unreadable": Code(E, "an annotation file cannot be opened (permissions, I/O error)",
+                                  "check the file's permissions"),
     "xml-malformed": Code(E, "the XML file is not well-formed", "re-save it from the annotation tool"),
     "xml-dtd-forbidden": Code(E, "the XML declares a DTD or entities (billion laughs, external entities); "
                                  "refused, never expanded", "remove the DOCTYPE/ENTITY declarations"),

@@ -7,7 +7,7 @@ from pathlib import Path
 from dsops.ingest.classmap import ClassMap
 from dsops.ingest.ingest import IngestConfig, SourceSpec
 
-OPTION_KEYS = ("decode", "hair_fraction", "hair_px", "workers")
+OPTION_KEYS = ("decode", "hair_fraction", "hair_px", "workers", "follow_links")
 
 
 def from_dict(d: dict, *, base: Path | None = None) -> IngestConfig:
@@ -16,7 +16,8 @@ def from_dict(d: dict, *, base: Path | None = None) -> IngestConfig:
         return None if p is None else str(Path(p) if Path(p).is_absolute() or base is None else base / p)
 
     specs = [SourceSpec(path(s["path"]), s.get("format", "auto"), s.get("subset"), path(s.get("images")),
-                        path(s.get("classes")), path(s.get("labels")), s.get("name")) for s in d["sources"]]
+                        path(s.get("classes")), path(s.get("labels")), s.get("name"), s.get("split"))
+             for s in d["sources"]]
     cm = d.get("class_map")
     class_map = ClassMap.load(path(cm)) if isinstance(cm, str) else ClassMap.from_dict(cm) if cm else None
     opts = {k: d[k] for k in OPTION_KEYS if k in d}

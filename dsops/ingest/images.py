@@ -1,6 +1,7 @@
 """Per-image checks: stays inside the root, real type by content, not truncated, decodes, EXIF orientation, sha256.
 
-Runs in a thread pool: hashing and cv2.imdecode release the GIL, so two cores decode two images at once.
+Runs in a thread pool: reading, hashing and header parsing release the GIL and run in parallel; the pixel decode
+goes through the one image reader (dsops.core.image), which captures the native decoder's messages.
 """
 from __future__ import annotations
 
@@ -10,7 +11,8 @@ import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from dsops.formats.base import inside
+from dsops.core import image
+from dsops.formats.base import dangling, inside
 
 ACCEPTED = {"jpeg", "png", "bmp"}
 _EXT_KIND = {".jpg": "jpeg", ".jpeg": "jpeg", ".png": "png", ".bmp": "bmp", ".gif": "gif", ".tif": "tiff",
@@ -56,19 +58,26 @@ def truncated(kind: str, data: bytes) -> bool:
     return False
 
 
-def check(path: Path, roots: Path | tuple[Path, ...], *, decode: bool = True) -> ImageInfo:
-    """``roots``: the folders the image may resolve into (the dataset root and the image folder as given, so a
-    symlinked image folder is fine while a symlink inside it that points elsewhere is not)."""
+def check(path: Path, roots: Path | tuple[Path, ...], *, decode: bool = True, follow_links: bool = True
+          ) -> ImageInfo:
+    """``roots``: the folders the image may lie in (the dataset root and the image folder as given).
+    ``follow_links``: a symlink placed there is read wherever it points (symlink farms, DVC's symlink cache);
+    False is the strict rule: an image whose link resolves outside every root is refused (path-escapes-root)."""
     info = ImageInfo()
     roots = (roots,) if isinstance(roots, Path) else roots
-    if not any(inside(r, path) for r in roots):
+    target = dangling(path)
+    if target is not None:
+        info.problems.append(("link-dangling", f"the image is a symbolic link to {target}, which does not exist"))
+        return info
+    if not any(inside(r, path, follow_links=follow_links) for r in roots):
+        strict = "" if follow_links else " (--no-follow-links: symlinks out of the root are refused)"
         info.problems.append(("path-escapes-root", f"the image resolves to {os.path.realpath(path)}, outside the "
-                              f"dataset root {roots[0]}; it is not read"))
+                              f"dataset root {roots[0]}{strict}; it is not read"))
         return info
     try:
-        data = path.read_bytes()
-    except OSError as e:
-        info.problems.append(("image-unreadable", f"cannot read the image: {e.strerror or e}"))
+        data = image.read_bytes(path)
+    except image.ImageError as e:
+        info.problems.append((e.code, e.message))
         return info
     info.sha256 = hashlib.sha256(data).hexdigest()
     kind = sniff(data[:16])
@@ -103,13 +112,14 @@ def check(path: Path, roots: Path | tuple[Path, ...], *, decode: bool = True) ->
         info.problems.append(("image-corrupt", f"the header does not parse: {e}"))
         return info
     if decode:
-        import cv2
-        import numpy as np
-
-        arr = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR | cv2.IMREAD_IGNORE_ORIENTATION)
+        out = image.decode(data, "bgr")  # the one reader and its EXIF policy (stored pixels)
+        arr = out.pixels
         if arr is None:
-            info.problems.append(("image-corrupt", "the pixel data does not decode"))
+            info.problems.append(("image-corrupt", "the pixel data does not decode" +
+                                  (f" ({'; '.join(out.warnings)})" if out.warnings else "")))
             return info
+        for w in out.warnings:
+            info.problems.append(("image-decode-warning", f"the decoder reports: {w}"))
         h, w = arr.shape[:2]
         if (w, h) != (info.width, info.height):
             info.problems.append(("image-corrupt", f"decodes to {w}x{h} but the header says "

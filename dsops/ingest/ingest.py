@@ -16,9 +16,10 @@ from dsops.core.errors import UsageError
 from dsops.core.findings import Finding, Severity
 from dsops.core.io import sha256_file, sha256_json
 from dsops.core.manifest import Manifest
-from dsops.core.types import SUBSETS, Box, Sample, Source
+from dsops.core.types import SPLITS, SUBSETS, Box, Sample, Source
 from dsops import formats
-from dsops.formats.base import Entry, Layout, RawBox
+from dsops.formats.base import Entry, Layout, RawBox, dangling, dangling_message, list_images
+from dsops.formats.ultralytics import yaml_file as ultralytics_yaml
 from dsops.ingest import codes, images
 from dsops.ingest.classmap import DROP, ClassMap
 from dsops.ingest.report import DroppedBox, Quarantined, Report
@@ -28,7 +29,9 @@ from dsops.ingest.report import DroppedBox, Quarantined, Report
 class SourceSpec:
     """One annotation source. ``path``: the annotation folder (VOC, YOLO, CreateML), a data.yaml (Ultralytics),
     a list file (darknet) or a COCO JSON. ``images``: where the images are (default: beside the annotations).
-    ``classes``: the class-names file (YOLO/darknet; default classes.txt). ``labels``: darknet's label folder."""
+    ``classes``: the class-names file (YOLO/darknet; default classes.txt). ``labels``: darknet's label folder.
+    ``split``: the split every image of this source belongs to (a dataset kept as train/ val/ test/ folders);
+    a folder holding such split folders is expanded into one source per split by ``expand_split_folders``."""
 
     path: str
     format: str = "auto"
@@ -37,11 +40,15 @@ class SourceSpec:
     classes: str | None = None
     labels: str | None = None
     name: str | None = None
+    split: str | None = None
 
     def __post_init__(self):
         if self.subset is not None and self.subset not in SUBSETS:
             raise UsageError(f"subset {self.subset!r} is not one of {', '.join(SUBSETS)}",
                              fix="tag each source `custom` or `generalization` (the paper's two subsets)")
+        if self.split is not None and self.split not in SPLITS:
+            raise UsageError(f"split {self.split!r} is not one of {', '.join(SPLITS)}", file=self.path,
+                             fix="give the source's split as train, val or test")
         self.path = str(self.path)
         for k in ("images", "classes", "labels"):
             if getattr(self, k) is not None:
@@ -57,11 +64,12 @@ class IngestConfig:
     hair_fraction: float = codes.HAIR_FRACTION
     hair_px: float = codes.HAIR_PX
     workers: int = field(default_factory=lambda: max(1, min(8, os.cpu_count() or 1)))
+    follow_links: bool = True   # follow symlinks the user made in the tree (False: --no-follow-links, strict)
 
     def to_dict(self) -> dict:
         return {"name": self.name, "sources": [asdict(s) for s in self.sources],
                 "class_map": self.class_map.to_dict() if self.class_map else None, "decode": self.decode,
-                "hair_fraction": self.hair_fraction, "hair_px": self.hair_px}
+                "hair_fraction": self.hair_fraction, "hair_px": self.hair_px, "follow_links": self.follow_links}
 
 
 def _source_name(spec: SourceSpec, layout: Layout, taken: set[str]) -> str:
@@ -72,16 +80,95 @@ def _source_name(spec: SourceSpec, layout: Layout, taken: set[str]) -> str:
     return name
 
 
-def _resolve(spec: SourceSpec) -> tuple[str, Layout]:
+def _resolve(spec: SourceSpec, follow_links: bool) -> tuple[str, Layout]:
     path = Path(spec.path)
     if not path.exists():
+        if dangling(path):
+            raise UsageError(dangling_message(path, spec.path), file=spec.path,
+                             fix="restore the link's target or re-create the link")
         raise UsageError("source not found", file=spec.path, fix="check the path (a folder, data.yaml, list or JSON)")
     fmt = formats.detect(path) if spec.format == "auto" else spec.format
     layout = formats.get(fmt).layout(path, spec.images, spec.classes, spec.labels)
+    layout.follow_links = follow_links
     if not layout.images.is_dir():
+        if dangling(layout.images):
+            raise UsageError(dangling_message(layout.images, str(layout.images)), file=str(layout.images),
+                             fix="restore the link's target or re-create the link")
         raise UsageError("image folder not found", file=str(layout.images),
                          fix="pass --images with the folder that holds the images")
     return fmt, layout
+
+
+# Folder names LabelImg users (and Roboflow / Kaggle exports) keep their splits in -> the dsops split.
+SPLIT_FOLDERS = {"train": "train", "training": "train", "val": "val", "valid": "val", "validation": "val",
+                 "test": "test", "testing": "test"}
+_ANN_FOLDERS = ("labels", "annotations", "Annotations")
+_IMG_FOLDERS = ("images", "JPEGImages")
+
+
+def _has_images(folder: Path) -> bool:
+    return folder.is_dir() and bool(list_images(folder))
+
+
+def _split_pair(folder: Path) -> tuple[Path, Path] | None:
+    """(annotation folder, image folder) of one split folder: flat (images + XML/txt side by side) or with
+    images/ and labels/ (annotations/, Annotations/, JPEGImages/) inside it."""
+    if _has_images(folder):
+        ann = next((folder / a for a in _ANN_FOLDERS if (folder / a).is_dir()), folder)
+        return ann, folder
+    img = next((folder / i for i in _IMG_FOLDERS if _has_images(folder / i)), None)
+    if img is None:
+        return None
+    return next((folder / a for a in _ANN_FOLDERS if (folder / a).is_dir()), img), img
+
+
+def split_folders(path: Path) -> dict[str, tuple[Path, Path]]:
+    """``{split: (annotations, images)}`` when ``path`` is the parent of split folders: LabelImg-style
+    ``train/ val/ test/`` siblings (each flat or with images/ + labels/), or ``images/<split>`` beside
+    ``labels/<split>`` (the Ultralytics tree without a data.yaml). Empty when ``path`` is not such a parent."""
+    if not path.is_dir() or _has_images(path) or ultralytics_yaml(path):
+        return {}
+    out: dict[str, tuple[Path, Path]] = {}
+    for child in sorted(path.iterdir(), key=lambda p: p.name):
+        split = SPLIT_FOLDERS.get(child.name.lower())
+        pair = _split_pair(child) if split and child.is_dir() else None
+        if pair and split not in out:
+            out[split] = pair
+    if out:
+        return out
+    img_root = next((path / i for i in _IMG_FOLDERS if (path / i).is_dir()), None)
+    ann_root = next((path / a for a in _ANN_FOLDERS if (path / a).is_dir()), None)
+    if img_root is not None and ann_root is not None:
+        for child in sorted(img_root.iterdir(), key=lambda p: p.name):
+            split = SPLIT_FOLDERS.get(child.name.lower())
+            if split and split not in out and _has_images(child) and (ann_root / child.name).is_dir():
+                out[split] = (ann_root / child.name, child)
+    return out
+
+
+def expand_split_folders(spec: SourceSpec) -> list[SourceSpec]:
+    """One source per split folder when ``spec.path`` is their parent (see ``split_folders``); else ``[spec]``.
+    A classes file shared by the splits may sit in the parent; one per split folder is used when present."""
+    if spec.images is not None:
+        return [spec]
+    path = Path(spec.path)
+    found = split_folders(path)
+    if not found:
+        return [spec]
+    if spec.split is not None:
+        raise UsageError(f"{spec.path} holds split folders ({', '.join(found)}); --split {spec.split} would "
+                         "override all of them", file=spec.path,
+                         fix="drop --split to keep the folders' splits, or point at one split folder")
+    base = spec.name or path.name or "source"
+    shared = spec.classes or next((str(path / n) for n in ("classes.txt", "obj.names") if (path / n).is_file()),
+                                  None)
+    out = []
+    for split, (ann, img) in found.items():
+        own = any((d / "classes.txt").is_file() for d in (ann, img, ann.parent))
+        out.append(SourceSpec(str(ann), spec.format, spec.subset, str(img),
+                              spec.classes if spec.classes else (None if own else shared), spec.labels,
+                              f"{base}-{split}", split))
+    return out
 
 
 class _Collector:
@@ -114,8 +201,8 @@ def run(config: IngestConfig, *, progress: bool = True) -> tuple[Manifest, Repor
     sources: list[Source] = []
     per_source: list[tuple[Source, Layout, list[Entry], list[str] | None, _Collector]] = []
     taken: set[str] = set()
-    for spec in config.sources:
-        fmt, layout = _resolve(spec)
+    for spec in [s for given in config.sources for s in expand_split_folders(given)]:
+        fmt, layout = _resolve(spec, config.follow_links)
         src_name = _source_name(spec, layout, taken)
         taken.add(src_name)
         mod = formats.get(fmt)
@@ -123,6 +210,8 @@ def run(config: IngestConfig, *, progress: bool = True) -> tuple[Manifest, Repor
         declared = mod.classes(layout) if hasattr(mod, "classes") else None
         entries = _claim_once(list(mod.read(layout, report_fn)), source_name=src_name, rep=report_fn,
                               report=report)
+        if spec.split is not None:
+            _set_split(entries, spec.split, layout, report_fn)
         if not entries:
             raise UsageError(f"no images and no annotations found for this {fmt} source", file=spec.path,
                              fix="point at the annotation folder or file, and --images at the images")
@@ -165,6 +254,16 @@ def run(config: IngestConfig, *, progress: bool = True) -> tuple[Manifest, Repor
     return manifest, report
 
 
+def _set_split(entries: list[Entry], split: str, layout: Layout, rep) -> None:
+    """The source's split (from the config, --split or its folder) for every image of it."""
+    moved = sum(1 for e in entries if e.image is not None and e.split not in (None, split))
+    if moved:
+        rep("layout-info", layout.rel(layout.annotations) or ".", f"{moved} images the layout puts in another "
+            f"split are put in {split}, the split given for this source")
+    for e in entries:
+        e.split = split
+
+
 def _hash_or_none(path: Path) -> str | None:
     try:
         return sha256_file(path)
@@ -175,7 +274,8 @@ def _hash_or_none(path: Path) -> str | None:
 def _check_images(jobs, decode: bool, workers: int, progress: bool) -> list[images.ImageInfo]:
     def one(job):
         layout, entry = job
-        return images.check(layout.root / entry.image, (layout.root, layout.images), decode=decode)
+        return images.check(layout.root / entry.image, (layout.root, layout.images), decode=decode,
+                            follow_links=layout.follow_links)
 
     from tqdm import tqdm
 

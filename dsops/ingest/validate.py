@@ -30,13 +30,14 @@ def validate_manifest(manifest: Manifest, *, decode: bool = True, progress: bool
     t0 = time.perf_counter()
     report = Report(manifest.name, {"manifest": manifest.name, "version": manifest.version, "decode": decode})
     roots = {s.name: Path(s.root) for s in manifest.sources}
+    # the link rule the manifest was ingested with (strict: a symlinked file pointing out of its root is refused)
+    follow = manifest.meta.get("ingest", {}).get("config", {}).get("follow_links", True)
 
     def one(s):
         path = manifest.image_path(s)
         if not (path.exists() or path.is_symlink()):
             return None
-        # the folder holding the image was accepted at ingest; a symlinked file pointing elsewhere is not
-        return images.check(path, (roots[s.source], path.parent), decode=decode)
+        return images.check(path, (roots[s.source], path.parent), decode=decode, follow_links=follow)
 
     from tqdm import tqdm
 

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from dsops.core.errors import UsageError
+from dsops.core.errors import DataError, UsageError
 
 KIND = "ingest"
 INPUTS = ()
@@ -27,11 +27,15 @@ def run(params: dict, inputs: dict[str, Path], outputs: dict[str, Path], *, cont
             raise UsageError("class map given twice: as the input class_map and as params.class_map",
                              fix="keep one of them")
         class_map = ClassMap.from_dict(params["class_map"])
-    options = {k: params[k] for k in ("hair_fraction", "hair_px") if k in params}
+    options = {k: params[k] for k in ("hair_fraction", "hair_px", "follow_links") if k in params}
     manifest, report = ingest(specs, name=params["name"], class_map=class_map, decode=params.get("decode", True),
                               progress=context.show_progress, **options)
-    manifest.write(outputs["manifest"])
     report.write(outputs["report"])
+    if not report.images_accepted:
+        raise DataError(f"no image was accepted ({report.images_seen} seen, {report.images_quarantined} "
+                        "quarantined): an empty manifest would only fail later", file=str(outputs["report"]),
+                        fix="read the report's findings (`dsops validate --codes` explains each code)")
+    manifest.write(outputs["manifest"])
     context.log.info("%s", report.summary())
     counts = report.counts()
     return {"version": manifest.version, "images": len(manifest), "classes": manifest.classes,
@@ -51,7 +55,7 @@ def source_specs(sources: dict, inputs: dict[str, Path]) -> list:
 
     return [SourceSpec(path=str(paths.pop("annotations")), format=sources.get(name, {}).get("format", "auto"),
                        subset=sources.get(name, {}).get("subset"), name=sources.get(name, {}).get("name", name),
-                       **{k: str(v) for k, v in paths.items()})
+                       split=sources.get(name, {}).get("split"), **{k: str(v) for k, v in paths.items()})
             for name, paths in source_paths(sources, inputs).items()]
 
 
@@ -71,9 +75,13 @@ def source_paths(sources: dict, inputs: dict[str, Path]) -> dict[str, dict[str, 
 
 
 def _inside(root: Path, sub: str, key: str) -> Path:
-    """Sub-paths must stay inside their input: only inputs are hashed, so a file outside would go unnoticed."""
-    path = (root / sub).resolve()
-    if not path.is_relative_to(root.resolve()):
+    """Sub-paths must stay inside their input: only inputs are hashed, so a file outside would go unnoticed.
+    Checked as spelled (``..`` applied, links not resolved): a symlinked folder the user placed in the input is
+    part of it, and the input hash reads through it."""
+    import os
+
+    path = Path(os.path.normpath(os.path.abspath(root / sub)))
+    if not path.is_relative_to(Path(os.path.normpath(os.path.abspath(root)))):
         raise UsageError(f"{key}: {sub!r} leads outside the input folder {root}",
                          fix="make the folder holding both annotations and images the input, "
                              "or add the other folder as an input of its own")

@@ -12,6 +12,7 @@ def contact_sheet(dataset: str | os.PathLike, out: str | os.PathLike, n: int = 1
                   tile_w: int = 400) -> Path:
     import cv2
 
+    from dsops.core.image import read_image
     from dsops.core.io import atomic_write_bytes
     from dsops.synth.dataset import read_truth
 
@@ -20,7 +21,7 @@ def contact_sheet(dataset: str | os.PathLike, out: str | os.PathLike, n: int = 1
     recs = truth["images"][:n]
     tiles = []
     for r in recs:
-        img = cv2.imread(str(dataset / r["image"]), cv2.IMREAD_COLOR)
+        img = read_image(dataset / r["image"], "bgr")
         s = tile_w / img.shape[1]
         img = cv2.resize(img, (tile_w, int(round(img.shape[0] * s))), interpolation=cv2.INTER_AREA)
         for o in r["objects"]:

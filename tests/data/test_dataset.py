@@ -94,7 +94,7 @@ def test_reduced_jpeg_decode_matches_a_full_decode_and_resize(tmp_path):
     import cv2
 
     from dsops.core.types import Box, Sample, Source
-    from dsops.data.dataset import read_rgb
+    from dsops.core.image import read_image
     from dsops.data.letterbox import resize_to
 
     yy, xx = np.mgrid[0:1080, 0:1920]
@@ -105,7 +105,7 @@ def test_reduced_jpeg_decode_matches_a_full_decode_and_resize(tmp_path):
     m = Manifest("big", ["drone"], [Source("src", str(tmp_path), "voc")], [s])
     ds = DetectionDataset(m, m.samples, 640)
     fast, boxes = ds.load(0)
-    full = resize_to(read_rgb(tmp_path / "big.jpg"), 640, 360)
+    full = resize_to(read_image(tmp_path / "big.jpg"), 640, 360)
     assert fast.shape == full.shape == (360, 640, 3)
     assert np.abs(fast.astype(int) - full.astype(int)).mean() < 2.0  # DCT scaling vs area resize: same picture
     assert np.allclose(boxes[0, 1:], [100, 200 / 3, 300, 200])  # boxes scale with the original size
@@ -114,14 +114,14 @@ def test_reduced_jpeg_decode_matches_a_full_decode_and_resize(tmp_path):
 def test_exif_orientation_is_ignored_as_ingest_and_labelimg_do(tmp_path):
     from PIL import Image
 
-    from dsops.data.dataset import read_rgb
+    from dsops.core.image import read_image
 
     pixels = np.zeros((40, 80, 3), np.uint8)
     pixels[:, :40] = 255  # left half white: rotating by EXIF would move it
     exif = Image.Exif()
     exif[0x0112] = 6  # "rotate 90 CW to display"
     Image.fromarray(pixels).save(tmp_path / "rot.jpg", exif=exif, quality=95)
-    img = read_rgb(tmp_path / "rot.jpg")
+    img = read_image(tmp_path / "rot.jpg")
     assert img.shape == (40, 80, 3) and img[:, :30].mean() > 200 and img[:, 50:].mean() < 50
 
 

@@ -46,7 +46,7 @@ def test_too_few_or_no_validation_images_is_a_clear_error(split_manifest):
 
 
 def test_prepared_arrays_are_the_inference_letterbox_as_uint8_nchw(split_manifest, tmp_path):
-    from dsops.data.dataset import read_rgb
+    from dsops.core.image import read_image
 
     m = Manifest.read(split_manifest)
     samples = m.select(split="val")[:3]
@@ -54,7 +54,7 @@ def test_prepared_arrays_are_the_inference_letterbox_as_uint8_nchw(split_manifes
     for p, s in zip(prepared, samples):
         x = p.load()
         assert x.shape == (1, 3, 96, 96) and x.dtype == np.uint8
-        img, lb = letterbox(read_rgb(m.image_path(s)), 96)
+        img, lb = letterbox(read_image(m.image_path(s)), 96)
         assert np.array_equal(x[0].transpose(1, 2, 0), img)
         assert p.lb == lb and p.sha256 == s.sha256
         assert np.allclose(p.load_float(), x.astype(np.float32) / 255)

@@ -133,11 +133,51 @@ def test_a_source_without_any_annotation_file_is_flagged(tmp_path, make_image):
     assert r.background == 1
 
 
-def test_unreadable_image(yolo_ds):
+def test_unreadable_image(yolo_ds, tmp_path):
+    spec = yolo_ds({"ok": None})
+    (tmp_path / "a-folder").mkdir()
+    os.symlink(tmp_path / "a-folder", Path(spec["images"]) / "folder.jpg")  # opens, but cannot be read
+    m, r = run(spec)
+    expect(r, "image-unreadable", image="images/folder.jpg", quarantined=True)
+
+
+def test_dangling_image_link_is_an_error_not_a_silent_skip(yolo_ds):
     spec = yolo_ds({"ok": None})
     os.symlink("does-not-exist.jpg", Path(spec["images"]) / "dangling.jpg")
     m, r = run(spec)
-    expect(r, "image-unreadable", image="images/dangling.jpg", quarantined=True)
+    f = expect(r, "link-dangling", image="images/dangling.jpg", quarantined=True)
+    assert "does-not-exist.jpg" in f.message and r.images_seen == 2 and r.images_accepted == 1
+
+
+def test_dangling_label_link_quarantines_its_image(yolo_ds):
+    spec = yolo_ds({"a": None, "b": "0 0.5 0.5 0.2 0.2"})
+    os.symlink("/nowhere/a.txt", Path(spec["path"]) / "a.txt")
+    m, r = run(spec)
+    expect(r, "link-dangling", image="images/a.jpg", quarantined=True)  # never a silent background image
+    assert [s.image for s in m.samples] == ["images/b.jpg"]
+
+
+def test_unreadable_annotation(yolo_ds, tmp_path):
+    spec = yolo_ds({"a": None, "b": "0 0.5 0.5 0.2 0.2"})
+    (tmp_path / "dir.txt").mkdir()
+    os.symlink(tmp_path / "dir.txt", Path(spec["path"]) / "a.txt")
+    m, r = run(spec)
+    expect(r, "annotation-unreadable", image="images/a.jpg", quarantined=True)
+
+
+def test_decoder_warnings_become_findings_and_never_reach_the_terminal(yolo_ds, capfd):
+    import cv2
+    import numpy as np
+
+    spec = yolo_ds({"a": "0 0.5 0.5 0.2 0.2"})
+    img = np.random.default_rng(1).integers(0, 255, (48, 64, 3), np.uint8)
+    data = cv2.imencode(".jpg", img)[1].tobytes()
+    (Path(spec["images"]) / "a.jpg").write_bytes(data[: len(data) * 2 // 3] + b"\xff\xd9")  # scan data cut
+    capfd.readouterr()
+    m, r = run(spec)
+    f = expect(r, "image-decode-warning", image="images/a.jpg", quarantined=False)
+    assert "Corrupt JPEG data" in f.message
+    assert "Corrupt JPEG" not in capfd.readouterr().err
 
 
 def test_voc_size_mismatch(tmp_path, make_image, voc_xml):
@@ -147,18 +187,22 @@ def test_voc_size_mismatch(tmp_path, make_image, voc_xml):
     expect(r, "size-mismatch", image="a.jpg", element="size", quarantined=True)
 
 
-def test_paths_escaping_the_root_are_never_followed(tmp_path, make_image, voc_xml):
+@pytest.mark.parametrize("follow", [True, False])
+def test_paths_written_in_annotations_never_leave_the_root(tmp_path, make_image, voc_xml, follow):
     outside = make_image(tmp_path / "outside.jpg")
     ds = tmp_path / "ds"
     make_image(ds / "a.jpg")
     (ds / "a.xml").write_text(voc_xml("../outside.jpg"))            # climbs out; the stem finds a.jpg instead
     (ds / "x.xml").write_text(voc_xml("/etc/passwd"))               # absolute
-    os.symlink(outside, ds / "link.jpg")                             # a symlink out of the root
-    m, r = run({"path": str(ds), "format": "voc"})
+    os.symlink(outside, ds / "link.jpg")                             # a symlink the user made, out of the root
+    m, r = run({"path": str(ds), "format": "voc"}, follow_links=follow)
     hits = [f for _, f in r.findings if f.code == "path-escapes-root"]
-    assert {f.file for f in hits} == {"a.xml", "x.xml", "link.jpg"}
-    expect(r, "path-escapes-root", image="link.jpg", quarantined=True)
+    assert {f.file for f in hits} == {"a.xml", "x.xml"} | ({"link.jpg"} if not follow else set())
     assert "outside.jpg" not in {s.image for s in m.samples} and "a.jpg" in accepted(m)
+    if follow:   # followed, recorded under the name the user gave it
+        assert "link.jpg" in accepted(m)
+    else:        # the strict rule: --no-follow-links / follow_links: false
+        expect(r, "path-escapes-root", image="link.jpg", quarantined=True)
 
 
 def test_a_symlinked_image_folder_given_by_the_user_is_trusted(tmp_path, make_image):
