@@ -12,12 +12,16 @@ on one side; within that, splits are stratified by class and COCO box size and h
 the ADG-YOLO paper's proportions (generalization 2363/301, custom 2136/534). The report (schemas/split-report)
 counts per subset / split / class, box-size histograms, and the leakage audit (empty for dsops' own splits).
 
---audit checks the split a manifest already has, or the one a dataset ships (--list), and exits 1 on leakage.
+--audit checks the split a manifest already has (from train/ val/ test/ folders or --split at ingest), or the one
+a dataset ships (--list), and exits 1 on leakage. --keep writes a manifest that keeps that split as it is, with
+the leakage listed in the summary and the report (exit 0: keeping it was asked for).
 
 examples:
   dsops split dronenet.jsonl -o dronenet.split.jsonl            # report beside it: dronenet.split.report.json
   dsops split data.jsonl -o split.jsonl --config split.yaml     # schemas/split-config.schema.json
   dsops split dronenet.jsonl --audit --list train=drone-net/train.txt --list test=drone-net/test.txt
+  dsops split labelimg.jsonl --audit                            # the split its train/ val/ folders gave it
+  dsops split labelimg.jsonl --keep -o kept.jsonl               # keep that split; leakage is reported
 """
 
 DEFAULT_CACHE = ".dsops/cache/dedupe.json"
@@ -33,6 +37,10 @@ def add_arguments(p) -> None:
                                                           "'' for none")
     p.add_argument("--no-near", action="store_true", help="skip near duplicates (no image is read)")
     p.add_argument("--audit", action="store_true", help="audit the manifest's existing split instead of splitting")
+    p.add_argument("--keep", action="store_true",
+                   help="keep the manifest's own split (e.g. train/ val/ folders at ingest): resolve subsets and "
+                        "groups, write the manifest and report, and list the leakage instead of re-splitting "
+                        "(config key keep: true)")
     p.add_argument("--list", action="append", default=[], metavar="SPLIT=FILE",
                    help="take the input's split from a dataset's darknet list file (repeatable: train=train.txt); "
                         "it is audited (--audit), or audited and reported beside the new split")
@@ -50,6 +58,8 @@ def _config(args):
         cfg = replace(cfg, seed=args.seed)
     if args.no_near:
         cfg = replace(cfg, near_duplicates=replace(cfg.near_duplicates, enabled=False))
+    if args.keep:
+        cfg = replace(cfg, keep=True)
     return cfg
 
 
@@ -62,6 +72,17 @@ def _progress():
         return tqdm(iterable, total=total, desc=desc, disable=not sys.stderr.isatty(), leave=False)
 
     return bar
+
+
+def _leak_lines(doc: dict, shown: int = 20) -> list[str]:
+    lines = [f"  {p['reason']:<5} d={p.get('distance', 0):<2} {p['split_a']}:{p['a']}  {p['split_b']}:{p['b']}"
+             for p in doc["pairs"][:shown]]
+    lines += [f"  {g['reason']:<5} group {g['group']} ({g['images']} images) in {g['splits']}"
+              for g in doc["groups"][:shown]]
+    rest = max(0, len(doc["pairs"]) - shown) + max(0, len(doc["groups"]) - shown)
+    if rest:
+        lines.append(f"  ... {rest} more (--report FILE lists all)")
+    return lines
 
 
 def run(args) -> int:
@@ -93,11 +114,7 @@ def run(args) -> int:
             atomic_write_json(args.report, doc)
         counts = ", ".join(f"{k} {v}" for k, v in doc["split_counts"].items())
         lines = [f"audit of {args.manifest} ({counts}): {doc['cross_split_pairs']} cross-split duplicate pairs, "
-                 f"{doc['straddling_groups']} straddling clips/groups"]
-        lines += [f"  {p['reason']:<5} d={p.get('distance', 0):<2} {p['split_a']}:{p['a']}  {p['split_b']}:{p['b']}"
-                  for p in doc["pairs"][:20]]
-        if len(doc["pairs"]) > 20:
-            lines.append(f"  ... {len(doc['pairs']) - 20} more (--report FILE lists all)")
+                 f"{doc['straddling_groups']} straddling clips/groups"] + _leak_lines(doc)
         emit(args, doc, "\n".join(lines))
         return 0 if doc["clean"] else 1
     if not args.output:
@@ -115,6 +132,13 @@ def run(args) -> int:
     if off:
         lines.append(f"  warning: targets missed by whole groups: {off} (see the report's groups; a smaller "
                      "threshold or a --config with counts that fit the clips)")
+    if cfg.keep:
+        leak = doc["leakage"]
+        lines[0] += " (the manifest's own split, kept)"
+        if not leak["clean"]:
+            lines.append(f"  warning: the kept split leaks: {leak['cross_split_pairs']} cross-split duplicate pairs, "
+                         f"{leak['straddling_groups']} straddling clips/groups")
+            lines += _leak_lines(leak)
     g = doc["groups"]
     lines.append(f"  {g['multi_image_groups']} groups of 2+ images ({g['images_in_multi_image_groups']} images, "
                  f"largest {g['largest']}); links {g['links']}; cross-split pairs: {doc['leakage']['cross_split_pairs']}")

@@ -135,7 +135,7 @@ def split_folders(path: Path) -> dict[str, tuple[Path, Path]]:
         if pair and split not in out:
             out[split] = pair
     if out:
-        return out
+        return {k: out[k] for k in SPLITS if k in out}
     img_root = next((path / i for i in _IMG_FOLDERS if (path / i).is_dir()), None)
     ann_root = next((path / a for a in _ANN_FOLDERS if (path / a).is_dir()), None)
     if img_root is not None and ann_root is not None:
@@ -143,7 +143,7 @@ def split_folders(path: Path) -> dict[str, tuple[Path, Path]]:
             split = SPLIT_FOLDERS.get(child.name.lower())
             if split and split not in out and _has_images(child) and (ann_root / child.name).is_dir():
                 out[split] = (ann_root / child.name, child)
-    return out
+    return {k: out[k] for k in SPLITS if k in out}  # train, val, test: the order of sources (and new classes)
 
 
 def expand_split_folders(spec: SourceSpec) -> list[SourceSpec]:
@@ -164,7 +164,7 @@ def expand_split_folders(spec: SourceSpec) -> list[SourceSpec]:
                                   None)
     out = []
     for split, (ann, img) in found.items():
-        own = any((d / "classes.txt").is_file() for d in (ann, img, ann.parent))
+        own = any((d / "classes.txt").is_file() for d in (ann, img, Path(os.path.commonpath([ann, img]))))
         out.append(SourceSpec(str(ann), spec.format, spec.subset, str(img),
                               spec.classes if spec.classes else (None if own else shared), spec.labels,
                               f"{base}-{split}", split))
@@ -201,7 +201,11 @@ def run(config: IngestConfig, *, progress: bool = True) -> tuple[Manifest, Repor
     sources: list[Source] = []
     per_source: list[tuple[Source, Layout, list[Entry], list[str] | None, _Collector]] = []
     taken: set[str] = set()
-    for spec in [s for given in config.sources for s in expand_split_folders(given)]:
+    expanded = [expand_split_folders(given) for given in config.sources]
+    # no name given: the first source's; a folder of split folders names the dataset itself (not "NAME-train")
+    default_name = (config.sources[0].name or Path(config.sources[0].path).name) if len(expanded[0]) > 1 or \
+        expanded[0][0] is not config.sources[0] else None
+    for spec in [s for group in expanded for s in group]:
         fmt, layout = _resolve(spec, config.follow_links)
         src_name = _source_name(spec, layout, taken)
         taken.add(src_name)
@@ -243,7 +247,7 @@ def run(config: IngestConfig, *, progress: bool = True) -> tuple[Manifest, Repor
                 samples.append(sample)
     _flag_duplicates(samples, report)
     if not config.name:
-        config.name = report.name = sources[0].name
+        config.name = report.name = default_name or sources[0].name
         report.config = config.to_dict()
     # a class map listing `classes` fixes the ids; otherwise classes no box uses are still kept (they have ids)
     manifest = Manifest(config.name, classes, sources, samples,

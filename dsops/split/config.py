@@ -67,6 +67,7 @@ class SplitConfig:
     default_subset: str | None = None      # subset of images no rule places (e.g. background images)
     sequence_pattern: str | None = DEFAULT_SEQUENCE_PATTERN
     near_duplicates: NearDuplicateConfig = field(default_factory=NearDuplicateConfig)
+    keep: bool = False   # keep the manifest's own split (folders at ingest) and only report its leakage
 
     def target(self, subset: str) -> SubsetTarget:
         if subset not in self.subsets:
@@ -83,6 +84,7 @@ class SplitConfig:
             "default_subset": self.default_subset,
             "sequence_pattern": self.sequence_pattern,
             "near_duplicates": self.near_duplicates.to_dict(),
+            "keep": self.keep,
         }
 
     @classmethod
@@ -105,7 +107,8 @@ class SplitConfig:
             seed=int(d.get("seed", base.seed)), subsets=subsets, subset_rules=rules,
             default_subset=d.get("default_subset", base.default_subset),
             sequence_pattern=d.get("sequence_pattern", base.sequence_pattern),
-            near_duplicates=NearDuplicateConfig(**{**NearDuplicateConfig().to_dict(), **nd}))
+            near_duplicates=NearDuplicateConfig(**{**NearDuplicateConfig().to_dict(), **nd}),
+            keep=bool(d.get("keep", base.keep)))
 
 
 def load_split_config(path: str | os.PathLike | None) -> SplitConfig:

@@ -107,6 +107,8 @@ def split_manifest(manifest: Manifest, config: SplitConfig | None = None, *, has
     samples = manifest.samples
     if not samples:
         raise DataError(f"manifest {manifest.name!r} has no samples to split", fix="ingest some images first")
+    if config.keep:
+        _check_keepable(manifest)
     subsets, subset_how = resolve_subsets(manifest, config)
     links, dup = collect_links(manifest, config, hashes=hashes, cache=cache, progress=progress)
     components = build_groups(len(samples), links)
@@ -128,7 +130,12 @@ def split_manifest(manifest: Manifest, config: SplitConfig | None = None, *, has
 
     split_of: dict[int, str] = {}
     targets_doc, extra_doc = {}, {}
-    for sub in sorted(home):
+    if config.keep:  # the user's split as it is: the targets are what it holds
+        split_of = {i: s.split for i, s in enumerate(samples)}
+        for sub in sorted(home):
+            held = Counter(split_of[i] for g in home[sub] for i in g.members)
+            targets_doc[sub] = {k: held.get(k, 0) for k in SPLITS}
+    for sub in sorted(home) if not config.keep else ():
         groups = home[sub]
         n = sum(g.size for g in groups)
         target = config.target(sub)
@@ -148,7 +155,7 @@ def split_manifest(manifest: Manifest, config: SplitConfig | None = None, *, has
     out_samples = [s.replace(subset=subsets[i], split=split_of[i], group=s.group or group_name.get(i))
                    for i, s in enumerate(samples)]
     leakage = audit(out_samples, links)
-    if not leakage["clean"]:  # assignment is per component, so this is a bug, never a data problem
+    if not leakage["clean"] and not config.keep:  # assignment is per component: a bug, never a data problem
         raise AssertionError(f"split separated linked images: {leakage['by_reason']}")
 
     stats = split_statistics(out_samples, manifest.classes)
@@ -158,6 +165,7 @@ def split_manifest(manifest: Manifest, config: SplitConfig | None = None, *, has
     doc = {
         "kind": REPORT_KIND, "schema_version": SCHEMA_VERSION,
         "manifest": manifest.name, "input_version": manifest.content_hash(),
+        "mode": "kept" if config.keep else "split",
         "config": config.to_dict(),
         "subsets_from": dict(sorted(subset_how.items())),
         "targets": targets_doc,
@@ -177,6 +185,16 @@ def split_manifest(manifest: Manifest, config: SplitConfig | None = None, *, has
                                 split_config=config.to_dict())
     doc["output_version"] = out.content_hash()
     return out, SplitReport(doc)
+
+
+def _check_keepable(manifest: Manifest) -> None:
+    missing = [s for s in manifest.samples if s.split is None]
+    if missing:
+        by_source = Counter(s.source for s in missing)
+        raise DataError(f"keep: {len(missing)} of {len(manifest.samples)} images have no split to keep (first: "
+                        f"{missing[0].key}; by source: {dict(by_source)})",
+                        fix="ingest them with their split (train/ val/ test/ folders, `--split`, or `split:` per "
+                            "source in the ingest config), or split without --keep / keep: false")
 
 
 def _extra_test(groups, chosen, target, manifest, samples, seed) -> int:
