@@ -81,6 +81,7 @@ class Source:
     format: str          # voc | yolo | createml | ultralytics | darknet | synth | manifest
     subset: str | None = None
     annotations_sha256: str | None = None  # hash over the source's annotation files, for provenance
+    dvc: dict | None = None  # DVC-tracked folders of the source -> the md5 their .dvc file records (provenance)
 
     def to_dict(self) -> dict:
         return {k: v for k, v in self.__dict__.items() if v is not None}

@@ -18,7 +18,7 @@ from dsops.core.io import sha256_file, sha256_json
 from dsops.core.manifest import Manifest
 from dsops.core.types import SPLITS, SUBSETS, Box, Sample, Source
 from dsops import formats
-from dsops.formats.base import Entry, Layout, RawBox, dangling, dangling_message, list_images
+from dsops.formats.base import Entry, Layout, RawBox, dangling, dangling_message, inside, list_images
 from dsops.formats.ultralytics import yaml_file as ultralytics_yaml
 from dsops.ingest import codes, images
 from dsops.ingest.classmap import DROP, ClassMap
@@ -224,7 +224,7 @@ def run(config: IngestConfig, *, progress: bool = True) -> tuple[Manifest, Repor
                       f"{len(entries)} images but no {fmt} annotation file in {layout.annotations}")
         ann_files = sorted({e.annotation for e in entries if e.annotation})
         ann_hash = sha256_json([[a, _hash_or_none(layout.root / a)] for a in ann_files])
-        source = Source(src_name, str(layout.root), fmt, spec.subset, ann_hash)
+        source = Source(src_name, str(layout.root), fmt, spec.subset, ann_hash, _dvc_hashes(layout))
         sources.append(source)
         per_source.append((source, layout, entries, declared, report_fn))
 
@@ -256,6 +256,30 @@ def run(config: IngestConfig, *, progress: bool = True) -> tuple[Manifest, Repor
     report.manifest_version = manifest.content_hash()
     report.elapsed_s = time.perf_counter() - t0
     return manifest, report
+
+
+def _dvc_hashes(layout: Layout) -> dict | None:
+    """``{folder: md5}`` for the source's image / annotation folders (or a folder above them, inside the root)
+    that a DVC file tracks (``images.dvc`` beside ``images/``): which DVC version of the data was ingested."""
+    import yaml
+
+    out = {}
+    for folder in dict.fromkeys((layout.images, layout.annotations)):
+        for d in (folder, *folder.parents):
+            dvc_file = d.with_name(d.name + ".dvc")
+            if d.name and dvc_file.is_file():
+                try:
+                    outs = (yaml.safe_load(dvc_file.read_text(encoding="utf-8")) or {}).get("outs") or []
+                    md5 = next((o.get("md5") for o in outs if isinstance(o, dict) and o.get("path") == d.name),
+                               None)
+                except (yaml.YAMLError, OSError, AttributeError):
+                    md5 = None
+                if md5:
+                    out[layout.rel(d) or "."] = str(md5)
+                break
+            if d == layout.root or not inside(layout.root, d, follow_links=True):
+                break
+    return out or None
 
 
 def _set_split(entries: list[Entry], split: str, layout: Layout, rep) -> None:

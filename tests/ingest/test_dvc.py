@@ -97,3 +97,17 @@ def test_a_dvc_link_whose_cache_object_is_gone_is_a_finding(dvc_project, tmp_pat
         assert "dvc checkout" in f.fix
     finally:
         obj.write_bytes(held)
+
+
+def test_the_dvc_hash_of_each_tracked_folder_is_recorded_as_provenance(dvc_project, tmp_path):
+    import yaml
+
+    from dsops.ingest import SourceSpec, ingest
+
+    data = dvc_project / "data"
+    m, _ = ingest([SourceSpec(str(data / "annotations"), "voc", images=str(data / "images"))], name="d",
+                  progress=False)
+    want = {k: yaml.safe_load((data / f"{k}.dvc").read_text())["outs"][0]["md5"] for k in ("images", "annotations")}
+    assert m.sources[0].dvc == want and all(v.endswith(".dir") for v in want.values())
+    m.write(tmp_path / "m.jsonl")
+    assert Manifest.read(tmp_path / "m.jsonl").sources[0].dvc == want
