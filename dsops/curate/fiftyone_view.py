@@ -106,7 +106,7 @@ def build_dataset(manifest: Manifest, *, name: str | None = None, findings: Iter
     wanted: dict[str, tuple[Sample, str, str, list[str]]] = {}
     missing = 0
     for s in manifest.samples:
-        filepath = str(Path(manifest.image_path(s)).resolve())
+        filepath = os.path.abspath(manifest.image_path(s))  # as the user named it (links not resolved)
         missing += not Path(filepath).is_file()
         tags = sorted(set(s.tags) | issues.get(s.key, set()))
         record = sha256_json({"sample": {**s.to_dict(), "tags": []}, "filepath": filepath,
