@@ -82,7 +82,7 @@ class Manifest:
         step = max(1, len(mine) // probe)
         picked = mine[::step][:probe]
         gone = sum(1 for s in picked if not os.path.lexists(os.path.join(src.root, s.image)))
-        if gone * 2 > len(picked):
+        if gone >= 3 and gone * 2 > len(picked):  # a few lost files are per-image findings, not a moved root
             raise roots.missing_root_error(where, name, src.root, origin,
                                            f"{gone} of {len(picked)} images checked are missing")
 

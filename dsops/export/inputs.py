@@ -36,8 +36,8 @@ class PreparedImage:
 def prepare(manifest: Manifest, samples: list[Sample], imgsz: int, folder: Path, *,
             verify_sha256: bool = False) -> list[PreparedImage]:
     """Letterbox each sample's image to ``imgsz`` and save it under ``folder`` as ``NNNN.npy``."""
-    from dsops.core.io import sha256_file
     from dsops.core.image import read_image  # the decoder training and evaluation use
+    from dsops.core.io import sha256_file
 
     folder.mkdir(parents=True, exist_ok=True)
     out = []
