@@ -135,3 +135,29 @@ def test_ingest_refuses_a_source_path_outside_its_input(tmp_path):
         source_specs({"d": {"images": "../elsewhere"}}, {"d": tmp_path / "data"})
     with pytest.raises(UsageError, match="names 'e', which is not an input"):
         source_specs({"e": {}}, {"d": tmp_path / "data"})
+
+
+def test_ingest_stage_takes_split_folders_and_stops_the_run_when_nothing_is_accepted(tmp_path, capsys):
+    import cv2
+    import numpy as np
+
+    data = tmp_path / "labelimg"
+    for split in ("train", "val"):
+        (data / split).mkdir(parents=True)
+        cv2.imwrite(str(data / split / f"{split}.jpg"), np.full((24, 32, 3), 40 if split == "train" else 90, np.uint8))
+        (data / split / f"{split}.txt").write_text("0 0.5 0.5 0.2 0.2\n")
+    (data / "classes.txt").write_text("drone\n")
+    pipe = tmp_path / "pipelines" / "p.yaml"
+    pipe.parent.mkdir()
+    pipe.write_text("stages:\n  ingest:\n    inputs: {li: ../labelimg}\n"
+                    "    params: {name: li, follow_links: true, sources: {li: {subset: custom}}}\n")
+    code, doc = dsops_run(pipe, capsys)
+    assert code == 0, doc
+    m = Manifest.read(tmp_path / "work" / "ingest" / "manifest.jsonl")
+    assert {s.key: s.split for s in m.samples} == {"li-train:train.jpg": "train", "li-val:val.jpg": "val"}
+
+    for split in ("train", "val"):  # every image broken: the stage fails and no manifest replaces the old one
+        (data / split / f"{split}.jpg").write_bytes(b"\xff\xd8\xff\xe0broken")
+    code, doc = dsops_run(pipe, capsys)
+    assert code == 1 and "no image was accepted (2 seen, 2 quarantined)" in doc["stages"][0]["error"]
+    assert Manifest.read(tmp_path / "work" / "ingest" / "manifest.jsonl").version == m.version
