@@ -18,6 +18,7 @@ the manifest and the current findings.
 """
 from __future__ import annotations
 
+import os
 import re
 import time
 from dataclasses import dataclass
