@@ -17,7 +17,6 @@ from typing import Callable, Iterable
 import numpy as np
 
 from dsops.core.cpus import usable_cores
-from dsops.core.errors import DataError
 from dsops.core.image import ImageError, read_image
 from dsops.core.manifest import Manifest
 from dsops.core.types import Sample

@@ -7,9 +7,7 @@ loader workers or DDP ranks produced it, and a resumed run sees exactly the data
 from __future__ import annotations
 
 from concurrent.futures import ThreadPoolExecutor
-from pathlib import Path
 
-import cv2
 import numpy as np
 import torch
 from torch.utils.data import Dataset
