@@ -103,7 +103,8 @@ def read_image(path: str | os.PathLike, mode: str = "rgb", reduce: int = 1) -> n
 
 # --- native stderr capture ------------------------------------------------------------------------------------
 _lock = threading.Lock()
-_capture: list = []   # [temp file] once opened, per process
+_capture: list = []          # [temp file] once opened, per process
+_saved: list[int] = []       # the real stderr while a capture runs (so a fork in between can restore it)
 
 
 @contextlib.contextmanager
@@ -111,7 +112,9 @@ def _native_stderr():
     """Route file descriptor 2 into a temp file while one decode runs; yield the lines it received.
 
     The descriptor is process-wide, so decodes that capture run one at a time (only the decode call itself;
-    reading, hashing and header parsing stay parallel). Loader worker processes each hold their own.
+    reading, hashing and header parsing stay parallel); loader worker processes each hold their own. What another
+    thread writes to stderr in that millisecond is captured too: progress-bar redraws (they carry a carriage
+    return) are handed on to the real stderr, anything else would be reported with the decoder's messages.
     """
     messages: list[str] = []
     with _lock:
@@ -125,11 +128,13 @@ def _native_stderr():
             return
         tmp.seek(0)
         tmp.truncate()
+        _saved.append(saved)
         os.dup2(tmp.fileno(), 2)
         try:
             yield messages
         finally:
             os.dup2(saved, 2)
+            _saved.clear()
             tmp.seek(0)
             data = tmp.read()
             parts = data.split(b"\n")
@@ -139,3 +144,17 @@ def _native_stderr():
                 elif line.strip():
                     messages.append(line.decode("utf-8", "replace").strip())
             os.close(saved)
+
+
+def _after_fork_in_child() -> None:
+    """A child forked while another thread captured (a loader worker) gets its real stderr back, a free lock and
+    a capture file of its own."""
+    global _lock
+    if _saved:
+        os.dup2(_saved[0], 2)
+        _saved.clear()
+    _lock = threading.Lock()
+    _capture.clear()
+
+
+os.register_at_fork(after_in_child=_after_fork_in_child)

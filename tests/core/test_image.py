@@ -90,3 +90,19 @@ def test_native_decoder_messages_are_captured_not_printed(capfd):
     assert decode(data).warnings == []
     captured = capfd.readouterr()
     assert "Corrupt JPEG" not in captured.err and "WARN" not in captured.err
+
+
+def test_a_fork_during_a_capture_leaves_the_child_a_working_reader():
+    """A loader worker forked while another thread decodes must not inherit a held lock or a redirected stderr."""
+    import dsops.core.image as image
+
+    data = cv2.imencode(".jpg", np.zeros((8, 8, 3), np.uint8))[1].tobytes()
+    with image._native_stderr():
+        capture = os.fstat(image._capture[0].fileno()).st_ino
+        assert os.fstat(2).st_ino == capture  # the parent's stderr is the capture file right now
+        pid = os.fork()
+        if pid == 0:  # the child: decodes (no deadlock) and its fd 2 is the real stderr again, not the temp file
+            ok = image.decode(data).pixels is not None and os.fstat(2).st_ino != capture
+            os._exit(0 if ok else 3)
+    _, status = os.waitpid(pid, 0)
+    assert os.waitstatus_to_exitcode(status) == 0
