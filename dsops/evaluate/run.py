@@ -32,7 +32,17 @@ def resolve_weights(target: str | os.PathLike) -> tuple[Path, Path]:
 def manifest_of_run(weights_meta: dict, run_dir: Path) -> Path:
     record = run_dir / "run.json"
     if record.is_file():
-        return Path(json.loads(record.read_text(encoding="utf-8"))["manifest"]["path"])
+        m = json.loads(record.read_text(encoding="utf-8"))["manifest"]
+        path = Path(m["path"])
+        if not path.is_file() and m.get("relative_path"):  # run folder and manifest moved (or cloned) together
+            moved = run_dir / m["relative_path"]
+            if moved.is_file():
+                return moved
+        if not path.is_file():
+            raise UsageError(f"the manifest this run trained on ({m.get('name')} {m.get('version')}) is not at "
+                             f"{path}" + (f" nor at {run_dir / m['relative_path']}" if m.get("relative_path") else ""),
+                             file=str(record), fix="pass --manifest MANIFEST.jsonl (where it is now)")
+        return path
     raise UsageError("no manifest given and the run record is missing", file=str(record),
                      fix="pass --manifest MANIFEST.jsonl")
 

@@ -326,8 +326,11 @@ class Trainer:
         record = {
             "kind": "dsops.run", "schema_version": 1, "config": self.cfg.to_dict(),
             "model_config": self.model_config, "params": self.params, "classes": self.names,
-            "manifest": {"path": str(self.manifest_path.resolve()), "name": self.manifest.name,
-                         "sha256": self.manifest.content_hash(), "version": self.manifest.version},
+            "manifest": {"path": str(self.manifest_path.resolve()),
+                         "relative_path": Path(os.path.relpath(self.manifest_path.resolve(),
+                                                               self.run_dir.resolve())).as_posix(),
+                         "name": self.manifest.name, "sha256": self.manifest.content_hash(),
+                         "version": self.manifest.version},
             "splits": split_hashes(self.manifest), "train_images": len(self.train_set),
             "val_images": len(self.val_samples),
             "augment": {"source": self.pipeline.source, "pipeline": self.pipeline.to_dict(),

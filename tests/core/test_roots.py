@@ -56,8 +56,16 @@ def test_a_moved_tree_splits_trains_and_exports(tree, tmp_path, capsys):
     assert m.sources[0].root == str(moved / "data")
     tiny = TrainConfig(model="yolo11n", imgsz=64, epochs=1, batch=4, nbs=4, max_train_images=4, workers=0,
                        threads=1, warmup_epochs=0, close_mosaic=0, precision="fp32", plots=False)
-    train(tiny, moved / "s.jsonl", tmp_path / "run", progress=False)
-    assert (tmp_path / "run" / "last.pt").is_file()
+    train(tiny, moved / "s.jsonl", moved / "runs" / "tiny", progress=False)
+    assert (moved / "runs" / "tiny" / "last.pt").is_file()
+    # the run folder travels with its manifest: `dsops eval RUN` finds the manifest again after another move
+    again = tmp_path / "third-place"
+    shutil.move(moved, again)
+    capsys.readouterr()
+    assert main(["eval", str(again / "runs" / "tiny"), "--split", "test", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["images"] == 5
+    moved = again
+    m = Manifest.read(moved / "s.jsonl")
     calib = select(m, CalibConfig(split="val", count=2, strategy="stratified"), 64)
     prepared = prepare(m, calib, 64, tmp_path / "calib", verify_sha256=True)
     assert len(prepared) == 2 and all(p.image.startswith(str(moved)) for p in prepared)
