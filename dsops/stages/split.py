@@ -36,6 +36,10 @@ def run(params: dict, inputs: dict[str, Path], outputs: dict[str, Path], *, cont
                "multi_image_groups": doc["groups"]["multi_image_groups"],
                "cross_split_pairs": doc["leakage"]["cross_split_pairs"]}
     context.log.info("split %s: %s", out.version, summary["counts"])
+    if config.keep and not doc["leakage"]["clean"]:
+        context.log.warning("the kept split leaks: %d cross-split duplicate pairs, %d straddling groups (see %s)",
+                            doc["leakage"]["cross_split_pairs"], doc["leakage"]["straddling_groups"],
+                            outputs["report"])
     off = {f"{sub}/{k}": d for sub, v in doc["deviation"].items() for k, d in v.items() if abs(d) > 1}
     if off:
         context.log.warning("split targets missed by whole groups (achieved - target): %s", off)

@@ -150,11 +150,15 @@ def test_ingest_stage_takes_split_folders_and_stops_the_run_when_nothing_is_acce
     pipe = tmp_path / "pipelines" / "p.yaml"
     pipe.parent.mkdir()
     pipe.write_text("stages:\n  ingest:\n    inputs: {li: ../labelimg}\n"
-                    "    params: {name: li, follow_links: true, sources: {li: {subset: custom}}}\n")
+                    "    params: {name: li, follow_links: true, sources: {li: {subset: custom}}}\n"
+                    "  split:\n    inputs: {manifest: ingest.manifest}\n"
+                    "    params: {keep: true, near_duplicates: {enabled: false}, cache: null}\n")
     code, doc = dsops_run(pipe, capsys)
     assert code == 0, doc
     m = Manifest.read(tmp_path / "work" / "ingest" / "manifest.jsonl")
     assert {s.key: s.split for s in m.samples} == {"li-train:train.jpg": "train", "li-val:val.jpg": "val"}
+    kept = Manifest.read(tmp_path / "work" / "split" / "manifest.jsonl")
+    assert {s.key: s.split for s in kept.samples} == {s.key: s.split for s in m.samples}
 
     for split in ("train", "val"):  # every image broken: the stage fails and no manifest replaces the old one
         (data / split / f"{split}.jpg").write_bytes(b"\xff\xd8\xff\xe0broken")
