@@ -8,6 +8,7 @@ each side's distance is the expectation of a softmax over ``reg_max`` bins, in u
 """
 from __future__ import annotations
 
+import contextlib
 import math
 
 import torch
@@ -77,14 +78,23 @@ class Detect(nn.Module):
         return [torch.cat((self.cv2[i](x), self.cv3[i](x)), 1) for i, x in enumerate(xs)]
 
     def decode(self, feats: list[torch.Tensor]) -> torch.Tensor:
-        """Raw level maps -> ``(B, 4 + nc, A)`` with cx, cy, w, h in pixels and sigmoid scores."""
+        """Raw level maps -> ``(B, 4 + nc, A)`` with cx, cy, w, h in pixels and sigmoid scores, always fp32.
+
+        In fp32 even under bf16 / fp16 autocast: bf16 keeps 8 significant bits, so a coordinate above 256 px would
+        round to 2 px (4 px above 512), which biases mAP50-95 at 640 and with it the choice of best.pt. The DFL
+        1x1 conv would run in low precision under autocast even on fp32 inputs, hence autocast off here.
+        """
         b = feats[0].shape[0]
-        anchors, strides = make_anchors([f.shape[2:] for f in feats], self.level_strides,
-                                        device=feats[0].device, dtype=feats[0].dtype)
-        x = torch.cat([f.view(b, self.no, -1) for f in feats], 2)  # (B, no, A)
-        box, cls = x.split((4 * self.reg_max, self.nc), 1)
-        dbox = dist2bbox(self.dfl(box), anchors.t().unsqueeze(0), xywh=True, dim=1) * strides.t()
-        return torch.cat((dbox, cls.sigmoid()), 1)
+        kind = feats[0].device.type
+        low = kind in ("cpu", "cuda") and torch.is_autocast_enabled(kind)  # (never while tracing for export)
+        with torch.autocast(kind, enabled=False) if low else contextlib.nullcontext():
+            dtype = torch.promote_types(feats[0].dtype, torch.float32)  # fp32, or fp64 where the model is
+            anchors, strides = make_anchors([f.shape[2:] for f in feats], self.level_strides,
+                                            device=feats[0].device, dtype=dtype)
+            x = torch.cat([f.to(dtype).reshape(b, self.no, -1) for f in feats], 2)  # (B, no, A)
+            box, cls = x.split((4 * self.reg_max, self.nc), 1)
+            dbox = dist2bbox(self.dfl(box), anchors.t().unsqueeze(0), xywh=True, dim=1) * strides.t()
+            return torch.cat((dbox, cls.sigmoid()), 1)
 
     def forward(self, xs: list[torch.Tensor]):
         feats = self.raw(xs)
