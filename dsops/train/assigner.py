@@ -43,12 +43,12 @@ class TaskAlignedAssigner:
         inside = torch.cat((lt, rb), -1).amin(-1) > self.eps
         valid = inside & gt_mask[:, :, None]
 
-        # Alignment metric, only where valid.
-        overlaps = torch.zeros(b, m, a, dtype=pd_bboxes.dtype, device=dev)
-        scores = torch.zeros(b, m, a, dtype=pd_scores.dtype, device=dev)
-        bi, gi, ai = valid.nonzero(as_tuple=True)
-        overlaps[bi, gi, ai] = box_iou_ciou(pd_bboxes[bi, ai], gt_bboxes[bi, gi]).clamp(min=0).to(overlaps.dtype)
-        scores[bi, gi, ai] = pd_scores[bi, ai, gt_labels[bi, gi]]
+        # Alignment metric of every (gt, anchor) pair, zero where not valid. Dense on purpose: gathering only the
+        # valid pairs (nonzero) or branching on a mask (``if x.any()``) would make the host wait for the GPU.
+        overlaps = torch.where(valid, box_iou_ciou(pd_bboxes[:, None], gt_bboxes[:, :, None]).clamp(min=0)
+                               .to(pd_bboxes.dtype), 0.0)                          # (B, M, A)
+        cls_score = pd_scores.gather(2, gt_labels[:, None, :].expand(b, a, m)).transpose(1, 2)  # (B, M, A)
+        scores = torch.where(valid, cls_score, 0.0)
         align = scores.pow(self.alpha) * overlaps.pow(self.beta)
 
         # Top-k anchors per gt box.
@@ -58,11 +58,10 @@ class TaskAlignedAssigner:
         pos = topk_mask & valid                                                   # (B, M, A)
 
         # An anchor claimed by several boxes keeps the box it overlaps most.
-        multi = pos.sum(1) > 1                                                    # (B, A)
-        if multi.any():
-            best = overlaps.argmax(1)                                             # (B, A)
-            best_mask = torch.zeros_like(pos).scatter_(1, best[:, None], True)
-            pos = torch.where(multi[:, None], best_mask & valid, pos)
+        multi = pos.sum(1, keepdim=True) > 1                                      # (B, 1, A)
+        best = overlaps.argmax(1, keepdim=True)                                   # (B, 1, A)
+        best_mask = torch.zeros_like(pos).scatter_(1, best, True)
+        pos = torch.where(multi, best_mask & valid, pos)
         fg = pos.any(1)                                                           # (B, A)
         gt_idx = pos.float().argmax(1)                                            # (B, A)
 

@@ -55,7 +55,7 @@ class DetectionLoss(nn.Module):
         points, stride = make_anchor_grid([f.shape[2:] for f in feats], self.strides, dev)  # (A, 2), (A, 1)
         pred_grid = self.decode(distri, points)                                    # (B, A, 4) grid units
 
-        gt_labels, gt_boxes, gt_mask = pad_targets(targets, b, dev)
+        gt_labels, gt_boxes, gt_mask = pad_targets(targets, b, dev)                 # (B, M), (B, M, 4), (B, M)
         asg = self.assigner(logits.detach().sigmoid(), pred_grid.detach() * stride, points * stride,
                             gt_labels, gt_boxes, gt_mask)
         norm = asg.scores.sum()
@@ -64,44 +64,49 @@ class DetectionLoss(nn.Module):
         norm = norm.clamp(min=1.0)
 
         loss_cls = F.binary_cross_entropy_with_logits(logits, asg.scores, reduction="sum") / norm
-        loss_box = torch.zeros((), device=dev)
-        loss_dfl = torch.zeros((), device=dev)
-        if asg.fg.any():
-            weight = asg.scores.sum(-1)[asg.fg]                                    # (P,)
-            tgt_grid = asg.bboxes / stride                                         # (B, A, 4)
-            iou = box_iou_ciou(pred_grid[asg.fg], tgt_grid[asg.fg])
-            loss_box = ((1.0 - iou) * weight).sum() / norm
-            ltrb = xyxy_to_ltrb(tgt_grid, points, self.reg_max - 1)[asg.fg]        # (P, 4)
-            loss_dfl = (dfl(distri[asg.fg].view(-1, self.reg_max), ltrb.view(-1)).view(-1, 4).mean(-1)
-                        * weight).sum() / norm
+        # Box and DFL terms over every anchor, weighted 0 off the positives: selecting the positives with a boolean
+        # mask (or skipping a batch without any) would read a count back from the GPU every step.
+        weight = asg.scores.sum(-1) * asg.fg                                       # (B, A), 0 off the positives
+        tgt_grid = asg.bboxes / stride                                             # (B, A, 4)
+        iou = box_iou_ciou(pred_grid, tgt_grid)                                    # (B, A)
+        loss_box = ((1.0 - iou) * weight).sum() / norm
+        ltrb = xyxy_to_ltrb(tgt_grid, points, self.reg_max - 1)                    # (B, A, 4)
+        loss_dfl = (dfl(distri.reshape(-1, self.reg_max), ltrb.reshape(-1)).view(b, -1, 4).mean(-1)
+                    * weight).sum() / norm
         parts = torch.stack((loss_box * self.gains.box, loss_cls * self.gains.cls, loss_dfl * self.gains.dfl))
         return parts.sum() * b * world, parts.detach()
 
 
 def dfl(logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-    """Distribution Focal Loss: cross-entropy towards the two bins around a continuous target, linearly weighted."""
+    """Distribution Focal Loss: cross-entropy towards the two bins around a continuous target, linearly weighted.
+    logits (N, reg_max), target (N,) in [0, reg_max - 1) -> (N,)."""
     left = target.long()
-    right = left + 1
-    wl = right.float() - target
-    return F.cross_entropy(logits, left, reduction="none") * wl + \
-        F.cross_entropy(logits, right, reduction="none") * (1 - wl)
+    wl = (left + 1).float() - target
+    logp = logits.log_softmax(-1)                                                  # one softmax for both bins
+    both = logp.gather(-1, torch.stack((left, left + 1), -1))                      # (N, 2)
+    return -(both[:, 0] * wl + both[:, 1] * (1 - wl))
 
 
 def pad_targets(targets: torch.Tensor, batch: int, device) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """(N, 6) flat targets -> labels (B, M) long, boxes (B, M, 4), mask (B, M) bool, M = most boxes in one image."""
-    targets = targets.to(device)
+    """(N, 6) flat targets -> labels (B, M) long, boxes (B, M, 4), mask (B, M) bool on ``device``, M = most boxes in
+    one image. Built where ``targets`` lies, then moved: pass the loader's CPU targets, since sizing M reads a
+    number, which on a GPU tensor would stall the host until the GPU has caught up."""
+    src = targets.device
     idx = targets[:, 0].long()
-    counts = torch.bincount(idx, minlength=batch) if len(idx) else torch.zeros(batch, dtype=torch.long, device=device)
+    counts = torch.bincount(idx, minlength=batch) if len(idx) else torch.zeros(batch, dtype=torch.long, device=src)
     m = int(counts.max()) if len(idx) else 0
-    labels = torch.zeros(batch, m, dtype=torch.long, device=device)
-    boxes = torch.zeros(batch, m, 4, dtype=torch.float32, device=device)
-    mask = torch.zeros(batch, m, dtype=torch.bool, device=device)
+    labels = torch.zeros(batch, m, dtype=torch.long, device=src)
+    boxes = torch.zeros(batch, m, 4, dtype=torch.float32, device=src)
+    mask = torch.zeros(batch, m, dtype=torch.bool, device=src)
     if m:
         order = torch.argsort(idx, stable=True)
         idx, t = idx[order], targets[order]
         starts = torch.cumsum(counts, 0) - counts
-        slot = torch.arange(len(idx), device=device) - starts[idx]
+        slot = torch.arange(len(idx), device=src) - starts[idx]
         labels[idx, slot] = t[:, 1].long()
         boxes[idx, slot] = t[:, 2:6].float()
         mask[idx, slot] = True
-    return labels, boxes, mask
+    device = torch.device(device)
+    if device.type == "cuda" and src.type == "cpu":  # pinned: the copies run behind the GPU's queue, host free
+        return tuple(x.pin_memory().to(device, non_blocking=True) for x in (labels, boxes, mask))
+    return labels.to(device), boxes.to(device), mask.to(device)

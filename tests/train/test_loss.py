@@ -74,3 +74,64 @@ def test_loss_falls_when_overfitting_8_images(synth_manifest):
         loss.backward()
         opt.step()
     assert loss.item() < 0.5 * first, (first, loss.item())
+
+
+def _random_batch(seed: int, nc: int = 3, b: int = 4, n: int = 12):
+    g = torch.Generator().manual_seed(seed)
+    feats = [torch.randn(b, 64 + nc, s, s, generator=g) * 2 for s in (16, 8, 4)]
+    xy, wh = torch.rand(n, 2, generator=g) * 100, torch.rand(n, 2, generator=g) * 60 + 4
+    targets = torch.cat([torch.randint(0, b, (n, 1), generator=g).float(),
+                         torch.randint(0, nc, (n, 1), generator=g).float(), xy, xy + wh], 1)
+    return feats, targets
+
+
+def test_loss_and_assigner_read_nothing_back_from_the_device():
+    """On the meta device every value is unknown, so any host read (.item(), bool(), int(), boolean-mask indexing,
+    nonzero) raises: the loss running there shows a GPU step would not wait for the GPU. Targets stay on the CPU, as
+    the loader gives them."""
+    feats, targets = _random_batch(0)
+    meta = [f.to("meta").requires_grad_(True) for f in feats]
+    loss, parts = DetectionLoss(3, [8, 16, 32]).to("meta")(meta, targets)
+    assert loss.device.type == "meta" and parts.shape == (3,)
+    loss.backward()
+    assert meta[0].grad is not None and meta[0].grad.device.type == "meta"
+
+
+def test_dense_box_and_dfl_terms_equal_sums_over_the_positives():
+    """The box / DFL terms run over every anchor weighted 0 off the positives; that equals the sums over the positives
+    alone (the reference's formulation, with boolean indexing)."""
+    from dsops.train.boxes import make_anchor_grid, xyxy_to_ltrb
+    from dsops.train.loss import dfl
+
+    feats, targets = _random_batch(1)
+    fn = DetectionLoss(3, [8, 16, 32])
+    _, parts = fn(feats, targets)
+    x = torch.cat([f.flatten(2) for f in feats], 2).transpose(1, 2)
+    distri, logits = x.split((64, 3), -1)
+    points, stride = make_anchor_grid([f.shape[2:] for f in feats], fn.strides, "cpu")
+    pred = fn.decode(distri, points)
+    asg = fn.assigner(logits.sigmoid(), pred * stride, points * stride, *pad_targets(targets, 4, "cpu"))
+    norm = asg.scores.sum().clamp(min=1.0)
+    fg = asg.fg
+    assert 0 < fg.sum() < fg.numel()
+    weight = asg.scores.sum(-1)[fg]
+    tgt = asg.bboxes / stride
+    box = ((1 - box_iou_ciou(pred[fg], tgt[fg])) * weight).sum() / norm
+    ltrb = xyxy_to_ltrb(tgt, points, 15)[fg]
+    dfl_term = (dfl(distri[fg].reshape(-1, 16), ltrb.reshape(-1)).view(-1, 4).mean(-1) * weight).sum() / norm
+    want = torch.stack((box * 7.5, dfl_term * 1.5))
+    assert torch.allclose(parts[[0, 2]], want, rtol=1e-6, atol=0)
+
+
+def test_dfl_equals_the_two_bin_cross_entropy():
+    import torch.nn.functional as F
+
+    from dsops.train.loss import dfl
+
+    g = torch.Generator().manual_seed(2)
+    logits, target = torch.randn(50, 16, generator=g), torch.rand(50, generator=g) * 14.99
+    left = target.long()
+    wl = (left + 1).float() - target
+    want = F.cross_entropy(logits, left, reduction="none") * wl + \
+        F.cross_entropy(logits, left + 1, reduction="none") * (1 - wl)
+    assert torch.allclose(dfl(logits, target), want, rtol=1e-6, atol=1e-6)
