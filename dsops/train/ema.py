@@ -27,11 +27,17 @@ class ModelEMA:
         self.updates += 1
         d = self.current_decay()
         msd = unwrap(model).state_dict()
+        ema, raw, ema_int, raw_int = [], [], [], []
         for k, v in self.module.state_dict().items():
             if v.dtype.is_floating_point:
-                v.mul_(d).add_(msd[k].detach(), alpha=1 - d)
+                ema.append(v), raw.append(msd[k])
             else:
-                v.copy_(msd[k])
+                ema_int.append(v), raw_int.append(msd[k])
+        # one multi-tensor kernel per step for all of them, not two small ones per tensor (hundreds on a GPU);
+        # the same arithmetic as v.mul_(d).add_(w, alpha=1 - d)
+        torch._foreach_mul_(ema, d)
+        torch._foreach_add_(ema, raw, alpha=1 - d)
+        torch._foreach_copy_(ema_int, raw_int)
 
     def state_dict(self) -> dict:
         return {"updates": self.updates, "decay": self.decay, "tau": self.tau}
