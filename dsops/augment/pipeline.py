@@ -47,7 +47,11 @@ def load_pipeline(path: str | os.PathLike | None) -> AugmentPipeline:
 
 
 def build_compose(pipeline: AugmentPipeline, seed: int | None = None):
-    """The albumentations Compose for ``pipeline``; labels travel in the ``cls`` field."""
+    """The albumentations Compose for ``pipeline``; labels travel in the ``cls`` field. An empty pipeline gives None
+    (the dataset then applies nothing) without importing albumentations, so a machine without it can still train
+    with ``transforms: []``: mosaic, letterbox and box clipping are dsops' own."""
+    if not pipeline.transforms:
+        return None
     import albumentations as A
 
     transforms = []
@@ -85,7 +89,10 @@ def build_compose(pipeline: AugmentPipeline, seed: int | None = None):
 
 
 def serialize(compose) -> dict:
-    """albumentations' own serialized form, stamped with its version (reloadable with A.from_dict)."""
+    """albumentations' own serialized form, stamped with its version (reloadable with A.from_dict); for an empty
+    pipeline (no Compose) a record that says so."""
+    if compose is None:
+        return {"__version__": None, "transform": None, "note": "empty pipeline: albumentations not used"}
     import albumentations as A
 
     return A.to_dict(compose)
