@@ -36,7 +36,8 @@ class EpochSampler(Sampler[int]):
         if self.drop_last:
             order = order[: len(order) // gb * gb]
         elif self.world > 1 and len(order) % gb:  # pad with repeats so every rank gets full, aligned batches
-            order += order[: gb - len(order) % gb]
+            pad = gb - len(order) % gb
+            order += (order * (pad // len(order) + 1))[:pad]  # cyclic: a split smaller than the pad still fills it
         return order
 
     def __iter__(self):
@@ -61,11 +62,13 @@ def _worker_init(worker_id: int) -> None:
 
 
 def build_loader(dataset: DetectionDataset, *, batch: int, workers: int, shuffle: bool, seed: int,
-                 rank: int = 0, world: int = 1, drop_last: bool = False) -> DataLoader:
+                 rank: int = 0, world: int = 1, drop_last: bool = False, pin_memory: bool = False) -> DataLoader:
+    """``pin_memory``: only for a CUDA run (page-locked batches copy to the GPU asynchronously); the pin thread uses
+    the current CUDA device, so the trainer binds its GPU before it builds the loader."""
     os.environ.setdefault("NO_ALBUMENTATIONS_UPDATE", "1")
     sampler = EpochSampler(len(dataset), shuffle=shuffle, seed=seed, batch=batch, rank=rank, world=world,
                            drop_last=drop_last)
     return DataLoader(dataset, batch_size=batch, sampler=sampler, num_workers=workers, collate_fn=collate,
                       worker_init_fn=_worker_init if workers else None, persistent_workers=False,
-                      generator=torch.Generator().manual_seed(seed), pin_memory=torch.cuda.is_available(),
+                      generator=torch.Generator().manual_seed(seed), pin_memory=pin_memory,
                       prefetch_factor=4 if workers else None)

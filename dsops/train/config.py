@@ -53,8 +53,9 @@ class TrainConfig:
     workers: int = 2
     threads: int | None = None         # torch intra-op threads (None: all cores of this process)
     seed: int = 0
-    deterministic: bool = True
-    sync_bn: bool = False              # DDP: BatchNorm statistics over all ranks (CUDA, and CPU / gloo)
+    deterministic: bool | None = None  # None: true on the CPU (exact resume), false on CUDA (cudnn.benchmark)
+    sync_bn: bool | None = None        # DDP: BatchNorm over all ranks; None: on below 8 images per rank
+    dist_timeout: float = 3600.0       # DDP: seconds any collective may wait (others wait while rank 0 validates)
     compile: bool = False              # torch.compile the train step: ~20 % faster on CPU, minutes to compile once
     # validation
     val_interval: int = 1              # validate every N epochs (always after the last)

@@ -7,6 +7,7 @@ scheduler and every RNG state. Resuming a killed run therefore redoes the interr
 """
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import random
@@ -19,6 +20,7 @@ from torch import nn
 
 from dsops.augment import build_compose, load_pipeline
 from dsops.augment.pipeline import serialize
+from dsops.core.cpus import usable_cores
 from dsops.core.errors import DataError, UsageError
 from dsops.core.io import atomic_write_json, atomic_write_text
 from dsops.core.manifest import Manifest
@@ -51,27 +53,74 @@ def cpu_has_amx() -> bool:
         return False
 
 
-def resolve_precision(precision: str, device: torch.device) -> str:
-    """auto: fp16 AMP on CUDA (bf16 where supported), bf16 autocast on CPUs with AMX, else fp32."""
+BF16_CAPABILITY = (8, 0)  # Ampere and later: bf16 tensor cores. Volta / Turing (V100 7.0, T4 7.5) emulate bf16
+SYNC_BN_BELOW = 8         # per-GPU batch under which BatchNorm statistics get noisy enough to hurt (sync_bn: auto)
+REPORT_EVERY_S = 1.0      # progress text and the finite-loss check read the device at most this often
+
+
+def resolve_precision(precision: str, device: torch.device, recorded: str | None = None) -> str:
+    """auto: bf16 autocast on GPUs with native bf16 (compute capability >= 8.0: A100, RTX 30xx / 40xx, H100), fp16
+    AMP with a loss scaler on older ones (V100, T4: ``torch.cuda.is_bf16_supported()`` says yes there too, but
+    emulates it slowly), bf16 autocast on CPUs with AMX, else fp32. The training device is asked, not the current one.
+
+    ``recorded``: the precision a resumed run trained with; auto keeps it where this device can run it, so a resume
+    on another machine continues in the same arithmetic."""
     if precision != "auto":
         if precision == "fp16" and device.type != "cuda":
             raise UsageError("precision fp16 needs a CUDA device", fix="use bf16 or fp32 on CPU")
         return precision
+    if recorded is not None and (recorded != "fp16" or device.type == "cuda"):
+        return recorded
     if device.type == "cuda":
-        return "bf16" if torch.cuda.is_bf16_supported() else "fp16"
+        return "bf16" if torch.cuda.get_device_capability(device) >= BF16_CAPABILITY else "fp16"
     return "bf16" if cpu_has_amx() else "fp32"
+
+
+def resolve_deterministic(deterministic: bool | None, device: torch.device) -> bool:
+    """None (auto): deterministic on the CPU (exact resume), cuDNN autotuning (``cudnn.benchmark``) on CUDA."""
+    return device.type != "cuda" if deterministic is None else bool(deterministic)
+
+
+def resolve_sync_bn(sync_bn: bool | None, local_batch: int, world: int) -> tuple[bool, str | None]:
+    """-> (use SyncBatchNorm, a warning or None). None (auto): on under DDP when a rank's share of the global batch
+    is below SYNC_BN_BELOW images; an explicit false there is kept, with a warning."""
+    if world <= 1:
+        return False, None
+    if sync_bn is None:
+        return local_batch < SYNC_BN_BELOW, None
+    if not sync_bn and local_batch < SYNC_BN_BELOW:
+        return False, (f"warning: sync_bn is off and each of the {world} processes normalises BatchNorm over "
+                       f"{local_batch} images; below {SYNC_BN_BELOW} the statistics get noisy (set sync_bn: true, "
+                       f"or leave it unset for auto)")
+    return bool(sync_bn), None
 
 
 def seed_everything(seed: int, deterministic: bool, device: torch.device) -> None:
     random.seed(seed)
     np.random.seed(seed)
     torch.manual_seed(seed)
-    if deterministic:
-        if device.type == "cuda":
+    if device.type == "cuda":
+        # deterministic: fixed cuDNN algorithms; else cuDNN times each conv shape once and keeps the fastest
+        # (the input size is fixed, so that search is paid in the first steps only).
+        torch.backends.cudnn.benchmark = not deterministic
+        torch.backends.cudnn.deterministic = deterministic
+        if deterministic:
             os.environ.setdefault("CUBLAS_WORKSPACE_CONFIG", ":4096:8")
-            torch.backends.cudnn.benchmark = False
-        # warn_only: a few CUDA kernels (e.g. upsample backward) have no deterministic variant; CPU ones do.
-        torch.use_deterministic_algorithms(True, warn_only=device.type == "cuda")
+    # both ways: a second run in the same process must not inherit the first one's setting.
+    # warn_only: a few CUDA kernels (e.g. upsample backward) have no deterministic variant; CPU ones do.
+    torch.use_deterministic_algorithms(deterministic, warn_only=device.type == "cuda")
+
+
+def load_scaler_state(scaler: torch.amp.GradScaler, state: dict) -> None:
+    """Restore the fp16 loss scale. An empty state comes from a disabled scaler (the run so far was bf16 / fp32, e.g.
+    started on a CPU or an Ampere GPU and resumed on a V100 where auto picks fp16): scaling then starts afresh."""
+    if scaler.is_enabled() and state:
+        scaler.load_state_dict(state)
+
+
+def process_threads(threads: int | None, local_world: int) -> int:
+    """torch threads per process: the cores this process may use, shared by the processes of its node."""
+    return threads or max(1, usable_cores() // max(local_world, 1))
 
 
 class Trainer:
@@ -91,18 +140,19 @@ class Trainer:
                              fix="pass --resume to continue it, or choose a new --out folder")
         self.cfg, self.progress = cfg, progress
         self.weights_from = None
-        self.device = resolve_device(cfg.device)
-        self.dist = D.init_distributed(self.device)
-        if self.dist.enabled and self.device.type == "cuda":
-            self.device = torch.device("cuda", self.dist.local_rank)
-            torch.cuda.set_device(self.device)
+        self.notes: list[str] = []  # logged when the run starts
+        self.dist, self.device = D.init_distributed(resolve_device(cfg.device), cfg.dist_timeout)
         if cfg.batch % self.dist.world:
             raise UsageError(f"batch {cfg.batch} does not split over {self.dist.world} processes",
                              fix="choose a global batch that is a multiple of the process count")
-        self.precision = resolve_precision(cfg.precision, self.device)
+        recorded = self.resume_ckpt["run"].get("precision") if self.resume_ckpt is not None else None
+        self.precision = resolve_precision(cfg.precision, self.device, recorded)
+        if recorded is not None and self.precision != recorded:
+            self.notes.append(f"resumed a {recorded} run in {self.precision}")
         self.channels_last = cfg.channels_last if cfg.channels_last is not None else self.precision != "fp32"
-        torch.set_num_threads(cfg.threads or max(1, (os.cpu_count() or 1) // self.dist.world))
-        seed_everything(cfg.seed, cfg.deterministic, self.device)
+        self.deterministic = resolve_deterministic(cfg.deterministic, self.device)
+        torch.set_num_threads(process_threads(cfg.threads, self.dist.local_world))
+        seed_everything(cfg.seed, self.deterministic, self.device)
         self._setup_data()
         self._setup_model()
         self.rows: list[dict] = []
@@ -123,15 +173,28 @@ class Trainer:
             raise DataError(f"manifest has no samples in split {cfg.train_split!r}"
                             + (f" of subset {cfg.subset!r}" if cfg.subset else ""), file=str(self.manifest_path),
                             fix="run `dsops split` first, or set train_split")
+        if len(train) < cfg.batch and (self.dist.enabled or cfg.compile):
+            # DDP: a rank without a batch would skip the collectives the others wait in, and the job would hang;
+            # compile drops the ragged batch, which would leave no batch at all.
+            raise DataError(f"the {cfg.train_split!r} split has {len(train)} images, fewer than the global batch "
+                            f"{cfg.batch}" + (f" over {self.dist.world} processes" if self.dist.enabled else ""),
+                            file=str(self.manifest_path),
+                            fix=f"set batch <= {len(train)} (a multiple of the process count), or add images")
         self.pipeline = load_pipeline(cfg.augment)
         self.compose = build_compose(self.pipeline, seed=cfg.seed)
         self.train_set = DetectionDataset(self.manifest, train, cfg.imgsz, augment=True, pipeline=self.compose,
                                           mosaic=cfg.mosaic, seed=cfg.seed, cache=cfg.cache)
+        # Every rank caches the whole split: its images change every epoch (one global permutation dealt round-robin)
+        # and mosaic draws partners from all of them, so a shard would not cover what a rank reads. RAM: x ranks/node.
         self.cache_bytes = self.train_set.fill_cache(progress=self.progress and self.dist.main)
+        if self.cache_bytes and self.dist.local_world > 1:
+            self.notes.append(f"cache: {self.cache_bytes / 2 ** 20:.0f} MB in each of the {self.dist.local_world} "
+                              f"processes on this node ({self.dist.local_world * self.cache_bytes / 2 ** 30:.1f} GB)")
         self.local_batch = cfg.batch // self.dist.world
         # compile: a batch of another size would trigger a second (minutes-long) compilation, so drop the ragged one
         self.loader = build_loader(self.train_set, batch=self.local_batch, workers=cfg.workers, shuffle=True,
-                                   seed=cfg.seed, rank=self.dist.rank, world=self.dist.world, drop_last=cfg.compile)
+                                   seed=cfg.seed, rank=self.dist.rank, world=self.dist.world, drop_last=cfg.compile,
+                                   pin_memory=self.device.type == "cuda")
 
     def _setup_model(self) -> None:
         from dsops.models import build_model
@@ -145,14 +208,17 @@ class Trainer:
         self.model_config = model.config.to_dict()
         self.params = sum(p.numel() for p in model.parameters())
         self.ema = ModelEMA(model, cfg.ema_decay, cfg.ema_tau)
-        if self.dist.enabled and cfg.sync_bn:  # after the EMA copy: the EMA and saved weights stay BatchNorm2d
+        self.sync_bn, warning = resolve_sync_bn(cfg.sync_bn, self.local_batch, self.dist.world)
+        if warning:
+            self.notes.append(warning)
+        if self.sync_bn:  # after the EMA copy: the EMA and saved weights stay BatchNorm2d
             from dsops.train.sync_bn import convert_sync_batchnorm  # torch's SyncBatchNorm has CUDA kernels only
 
             model = (nn.SyncBatchNorm.convert_sync_batchnorm(model) if self.device.type == "cuda"
                      else convert_sync_batchnorm(model))
-        self.model = model
+        self.model = self.ddp = model
         if self.dist.enabled:
-            self.model = nn.parallel.DistributedDataParallel(
+            self.model = self.ddp = nn.parallel.DistributedDataParallel(
                 model, device_ids=[self.device.index] if self.device.type == "cuda" else None)
         if cfg.compile:  # fuses BatchNorm + SiLU and the other memory-bound steps (train step only; EMA stays eager)
             self.model = torch.compile(self.model)
@@ -180,7 +246,7 @@ class Trainer:
         self.ema.load_state_dict(ckpt["ema"], ckpt["model"])
         self.optimizer.load_state_dict(ckpt["optimizer"])
         self.scheduler.load_state_dict(ckpt["scheduler"])
-        self.scaler.load_state_dict(ckpt["scaler"])
+        load_scaler_state(self.scaler, ckpt["scaler"])
         self.loader.generator.set_state(ckpt["rng"]["loader"])
         set_rng_state(ckpt["rng"])
         self.start_epoch = int(ckpt["epoch"]) + 1
@@ -204,6 +270,8 @@ class Trainer:
                  f"{' compiled' if cfg.compile else ''}"
                  f"{f', {self.cache_bytes / 2 ** 20:.0f} MB cached' if self.cache_bytes else ''}, "
                  f"epochs {self.start_epoch}..{cfg.epochs - 1}")
+        for note in self.notes:
+            self.log(note)
         metrics = {}
         for epoch in range(self.start_epoch, cfg.epochs):
             t0 = time.time()
@@ -253,6 +321,8 @@ class Trainer:
                        dynamic_ncols=True)
         self.optimizer.zero_grad(set_to_none=True)
         seen, t0 = 0, time.time()
+        finite = torch.ones((), dtype=torch.bool, device=self.device)  # stays on the device: no read per step
+        next_report = t0 + REPORT_EVERY_S
         for i, (images, targets, _) in enumerate(bar):
             it = i + nb * epoch
             if it <= warmup_iters:
@@ -260,23 +330,31 @@ class Trainer:
             x = images.to(self.device, non_blocking=True).float().div_(255.0)
             if self.channels_last:
                 x = x.contiguous(memory_format=torch.channels_last)
-            with autocast(self.device, self.precision):
-                feats = model(x)
-            all_sum = (lambda t: D.all_reduce_sum(t, self.dist)) if self.dist.enabled else None
-            loss, parts = self.loss_fn(feats, targets.to(self.device), world=self.dist.world, all_sum=all_sum)
-            if self.dist.enabled:
-                loss = loss * self.dist.world  # DDP averages gradients over ranks; the loss is a sum over them
-            self.scaler.scale(loss).backward()
-            if (i + 1) % self.accumulate == 0 or i == nb - 1:
+            step = (i + 1) % self.accumulate == 0 or i == nb - 1
+            # DDP all-reduces gradients in every backward unless told not to: once per optimizer step is enough
+            with self.ddp.no_sync() if self.dist.enabled and not step else contextlib.nullcontext():
+                with autocast(self.device, self.precision):
+                    feats = model(x)
+                all_sum = (lambda t: D.all_reduce_sum(t, self.dist)) if self.dist.enabled else None
+                # targets stay on the CPU: the loss sizes its padded targets there (see pad_targets)
+                loss, parts = self.loss_fn(feats, targets, world=self.dist.world, all_sum=all_sum)
+                if self.dist.enabled:
+                    loss = loss * self.dist.world  # DDP averages gradients over ranks; the loss is a sum over them
+                self.scaler.scale(loss).backward()
+            if step:
                 self.optimizer_step()
             mean = (mean * i + parts) / (i + 1)
+            finite &= torch.isfinite(parts).all()
             seen += len(images) * self.dist.world
-            if bar is not self.loader:
-                bar.set_postfix(box=f"{mean[0]:.3f}", cls=f"{mean[1]:.3f}", dfl=f"{mean[2]:.3f}",
-                                img_s=f"{seen / (time.time() - t0):.1f}")
-            if not torch.isfinite(parts).all():  # raise, don't train on: the run stays resumable from last.pt
-                raise FloatingPointError(f"loss is {parts.tolist()} at epoch {epoch} batch {i}; lower lr0 or "
-                                         "use precision fp32")
+            if time.time() >= next_report or i == nb - 1:  # one host read a second, not one a step
+                next_report = time.time() + REPORT_EVERY_S
+                if not finite:  # raise, don't train on: the run stays resumable from last.pt
+                    raise FloatingPointError(f"loss became non-finite by batch {i} of epoch {epoch} (now "
+                                             f"{parts.tolist()}); lower lr0 or use precision fp32")
+                if bar is not self.loader:
+                    m = mean.tolist()
+                    bar.set_postfix(box=f"{m[0]:.3f}", cls=f"{m[1]:.3f}", dfl=f"{m[2]:.3f}",
+                                    img_s=f"{seen / (time.time() - t0):.1f}")
         mean = D.all_reduce_sum(mean, self.dist)  # each rank holds its share of the global batch's loss
         return mean.tolist(), seen / max(time.time() - t0, 1e-9)
 
@@ -337,7 +415,7 @@ class Trainer:
                           "threads": torch.get_num_threads(), "world_size": self.dist.world,
                           "workers": self.cfg.workers, "accumulate": self.accumulate, "compile": self.cfg.compile,
                           "cache_mb": round(self.cache_bytes / 2 ** 20, 1),
-                          "deterministic": self.cfg.deterministic},
+                          "deterministic": self.deterministic, "sync_bn": self.sync_bn},
             "seed": self.cfg.seed, "versions": package_versions(), "code": code_version(),
             "started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
             "resumed_from_epoch": self.start_epoch if self.resume_ckpt is not None else None,
