@@ -28,6 +28,8 @@ def add_arguments(p) -> None:
     p.add_argument("--scale")
     p.add_argument("--imgsz", type=int)
     p.add_argument("--epochs", type=int)
+    p.add_argument("--time-budget", type=float, dest="time_budget",
+                   help="seconds of training: epochs become as many as fit (re-estimated after each epoch)")
     p.add_argument("--batch", type=int, help="global batch size (split over torchrun processes)")
     p.add_argument("--lr0", type=float)
     p.add_argument("--workers", type=int)
@@ -47,7 +49,7 @@ def add_arguments(p) -> None:
     add_json_flag(p)
 
 
-OVERRIDES = ("model", "scale", "imgsz", "epochs", "batch", "lr0", "workers", "device", "threads", "precision", "augment", "seed",
+OVERRIDES = ("model", "scale", "imgsz", "epochs", "time_budget", "batch", "lr0", "workers", "device", "threads", "precision", "augment", "seed",
              "max_train_images", "subset", "close_mosaic", "cache", "compile", "weights")
 
 

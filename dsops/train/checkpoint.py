@@ -9,6 +9,7 @@ Keys:
     train_config   TrainConfig.to_dict()
     train_model    state_dict of the raw (non-EMA) weights, for resuming
     optimizer, scheduler, ema ({"updates": n, ...}), rng (python, numpy, torch, cuda states), best_fitness,
+    elapsed (seconds the run has trained so far, for time_budget),
     metrics (the epoch's validation metrics), run (run-record summary: precision, device, versions)
 Everything in it is a tensor, number, string, list, tuple or dict, so the safe unpickler accepts it.
 """

@@ -26,6 +26,7 @@ class TrainConfig:
     cache: bool = False                # keep decoded, resized images in RAM
     # schedule
     epochs: int = 500
+    time_budget: float | None = None   # seconds: train as many epochs as fit (re-estimated after each; epochs moves)
     batch: int = 16                    # global batch (split over DDP ranks)
     nbs: int = 64                      # nominal batch: gradients accumulate to it, weight decay scales with it
     optimizer: str = "SGD"             # "SGD" | "AdamW"

@@ -156,7 +156,7 @@ class Trainer:
         self._setup_data()
         self._setup_model()
         self.rows: list[dict] = []
-        self.start_epoch, self.best_fitness = 0, -1.0
+        self.start_epoch, self.best_fitness, self.elapsed = 0, -1.0, 0.0
         if self.resume_ckpt is not None:
             self._restore(self.resume_ckpt)
 
@@ -252,6 +252,7 @@ class Trainer:
         self.start_epoch = int(ckpt["epoch"]) + 1
         self.weights_from = ckpt["run"].get("weights_from")  # run.json is rewritten: keep where the run began
         self.best_fitness = float(ckpt["best_fitness"])
+        self.elapsed = float(ckpt.get("elapsed", 0.0))
         self.rows = [r for r in read_results(self.run_dir / "results.csv") if r["epoch"] <= ckpt["epoch"]]
         record = self.run_dir / "run.json"
         if self.manifest.content_hash() != ckpt["run"]["manifest_sha256"]:
@@ -273,9 +274,13 @@ class Trainer:
         for note in self.notes:
             self.log(note)
         metrics = {}
-        for epoch in range(self.start_epoch, cfg.epochs):
+        t_start = time.time() - self.elapsed  # a resumed run's budget counts the time its earlier part took
+        epoch = self.start_epoch
+        while epoch < cfg.epochs:  # (a time budget moves cfg.epochs)
             t0 = time.time()
             losses, img_s = self.train_one_epoch(epoch)
+            if cfg.time_budget:
+                self.fit_epochs_to_budget(epoch, time.time() - t_start)
             last = epoch == cfg.epochs - 1
             metrics = {}
             if self.dist.main and self.val_samples and ((epoch + 1) % cfg.val_interval == 0 or last):
@@ -293,9 +298,11 @@ class Trainer:
                 is_best = fit is not None and fit > self.best_fitness
                 if is_best:
                     self.best_fitness = fit
+                self.elapsed = time.time() - t_start
                 self.save(epoch, metrics, is_best or (not self.val_samples and last))
                 self.log(_epoch_line(row, cfg.epochs))
             D.barrier(self.dist)
+            epoch += 1
         if self.dist.main and cfg.plots:
             plots.plot_results(self.rows, self.run_dir / "results.png")
             plots.plot_labels(self.train_set.samples, self.names, self.run_dir / "labels.png")
@@ -304,6 +311,16 @@ class Trainer:
                    "img_s": self.rows[-1]["img_s"] if self.rows else None, "precision": self.precision}
         D.cleanup(self.dist)
         return summary
+
+    def fit_epochs_to_budget(self, epoch: int, elapsed: float) -> None:
+        """``time_budget``: after each epoch, as many epochs as fit in the budget at the mean epoch time so far
+        (validation included), at least one more than done; the lr schedule and close_mosaic follow the new count.
+        Rank 0 decides, so every rank stops at the same epoch."""
+        per_epoch = elapsed / (epoch + 1)
+        epochs = D.broadcast_object(max(epoch + 1, int(self.cfg.time_budget / per_epoch)), self.dist)
+        if epochs != self.cfg.epochs:
+            self.log(f"time budget {self.cfg.time_budget:.0f} s at {per_epoch:.1f} s an epoch: {epochs} epochs")
+            self.cfg.epochs = epochs  # in place: the schedule (lr_factor) reads cfg.epochs, and checkpoints save it
 
     def train_one_epoch(self, epoch: int) -> tuple[list[float], float]:
         cfg, model = self.cfg, self.model
@@ -387,7 +404,7 @@ class Trainer:
                 "epoch": epoch, "train_config": self.cfg.to_dict(),
                 "train_model": unwrap(self.model).state_dict(), "optimizer": self.optimizer.state_dict(),
                 "scheduler": self.scheduler.state_dict(), "scaler": self.scaler.state_dict(),
-                "ema": self.ema.state_dict(), "rng": rng, "best_fitness": self.best_fitness,
+                "ema": self.ema.state_dict(), "rng": rng, "best_fitness": self.best_fitness, "elapsed": self.elapsed,
                 "metrics": _jsonable(metrics), "run": self.record_summary()}
         save_checkpoint(self.run_dir / "last.pt", ckpt)
         if is_best:

@@ -294,3 +294,24 @@ def test_an_empty_pipeline_trains_without_albumentations(synth_manifest, tmp_pat
     assert r.returncode == 0, r.stderr[-3000:]
     record = json.loads((tmp_path / "run" / "run.json").read_text())
     assert record["augment"]["albumentations"]["transform"] is None
+
+
+# the GPU check's time budget (what Ultralytics' `time` does) -------------------------------------------------------
+def test_a_time_budget_sets_the_epochs_to_what_fits(synth_manifest, tmp_path, monkeypatch):
+    clock = {"t": 1000.0}
+    monkeypatch.setattr(T.time, "time", lambda: clock["t"])
+    real = Trainer.train_one_epoch
+
+    def ten_second_epoch(self, epoch):
+        clock["t"] += 10.0  # each epoch takes 10 s of the (fake) clock
+        return real(self, epoch)
+
+    monkeypatch.setattr(Trainer, "train_one_epoch", ten_second_epoch)
+    summary = train(TrainConfig(**{**CPU, "epochs": 500, "time_budget": 35, "close_mosaic": 1}), synth_manifest,
+                    tmp_path / "run", progress=False)
+    assert summary["epochs"] == 3  # 35 s at 10 s an epoch, not 500
+    ckpt = read_checkpoint(tmp_path / "run" / "last.pt")
+    assert ckpt["epoch"] == 2 and ckpt["train_config"]["epochs"] == 3 and ckpt["elapsed"] == pytest.approx(30)
+    assert ckpt["metrics"]["mAP50"] is not None  # the last epoch validated as the last
+    log = (tmp_path / "run" / "train.log").read_text()
+    assert "time budget 35 s at 10.0 s an epoch: 3 epochs" in log
