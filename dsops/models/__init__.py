@@ -6,9 +6,9 @@
 Imports torch: CLI command modules import this inside ``run()``.
 """
 from dsops.models.builder import (available_models, build_model, build_model_from_config, model_config,
-                                  resolve)
+                                  reference_yaml, resolve)
 from dsops.models.export_onnx import export_onnx
 from dsops.models.model import DetectionModel, ModelConfig
 
-__all__ = ["available_models", "build_model", "build_model_from_config", "model_config", "resolve",
+__all__ = ["available_models", "build_model", "build_model_from_config", "model_config", "reference_yaml", "resolve",
            "export_onnx", "ModelConfig", "DetectionModel"]

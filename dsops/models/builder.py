@@ -85,3 +85,14 @@ def build_model_from_config(config):
     from dsops.models.model import DetectionModel, ModelConfig
 
     return DetectionModel(config if isinstance(config, ModelConfig) else ModelConfig.from_dict(config))
+
+
+def reference_yaml(name: str, nc: int, scale: str | None = None) -> dict:
+    """The network as a model YAML the reference implementation (Ultralytics) builds: its own keys only (nc, one
+    scale, backbone, head), so ``YOLO(path)`` trains the same layers dsops does (same parameter count: the parity
+    table in tests/models). dsops' extra keys are dropped; the v8-style head follows there from the absence of
+    C3k2, as here from ``head_style``."""
+    family, scale = resolve(name, scale)
+    cfg = _load_family(family)
+    return {"nc": int(nc), "scale": scale, "scales": {scale: list(cfg["scales"][scale])},
+            "backbone": [list(r) for r in cfg["backbone"]], "head": [list(r) for r in cfg["head"]]}
