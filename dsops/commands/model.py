@@ -20,6 +20,7 @@ examples:
   dsops model info adg-yolo --nc 4
   dsops model info runs/adg/best.pt --imgsz 320
   dsops model onnx adg-yolo --nc 4 --imgsz 640 --head rknn -o adg-random.onnx
+  dsops model yaml adg-yolo --nc 1 -o adg-yolo.yaml     # the same network as a YAML Ultralytics' YOLO() builds
 """
 
 
@@ -52,6 +53,14 @@ def add_arguments(parser) -> None:
     p.add_argument("--seed", type=int, default=0, help="weight initialisation seed (default 0)")
     add_json_flag(p)
     p.set_defaults(_sub=_run_onnx)
+
+    p = sub.add_parser("yaml", help="the network as a reference (Ultralytics) model YAML: same layers, same params")
+    p.add_argument("name", help="a model name, e.g. adg-yolo")
+    p.add_argument("-o", "--output", type=Path, required=True, help="the .yaml file to write")
+    p.add_argument("--nc", type=int, default=4, help="number of classes (default 4)")
+    p.add_argument("--scale", help="scale letter instead of a name suffix")
+    add_json_flag(p)
+    p.set_defaults(_sub=_run_yaml)
 
 
 def run(args) -> int:
@@ -132,4 +141,19 @@ def _run_onnx(args) -> int:
                 "imgsz": args.imgsz, "opset": args.opset, "weights": f"random (seed {args.seed})"},
          f"wrote {path} ({size / 1e6:.2f} MB, {model.config.name}, random weights seed {args.seed}, "
          f"{args.head} head, {args.imgsz}x{args.imgsz}, opset {args.opset})")
+    return 0
+
+
+def _run_yaml(args) -> int:
+    import yaml
+
+    from dsops.core.io import atomic_write_text
+    from dsops.models import reference_yaml, resolve
+
+    doc = reference_yaml(args.name, args.nc, args.scale)
+    family, scale = resolve(args.name, args.scale)
+    head = f"# {family} scale {scale}, nc {args.nc}: written by `dsops model yaml` for the reference implementation\n"
+    atomic_write_text(args.output, head + yaml.safe_dump(doc, sort_keys=False))
+    emit(args, {"yaml": str(args.output), "family": family, "scale": scale, "nc": args.nc},
+         f"wrote {args.output} ({family} scale {scale}, nc {args.nc}); e.g. ultralytics.YOLO({str(args.output)!r})")
     return 0
