@@ -55,7 +55,9 @@ def cpu_has_amx() -> bool:
 
 BF16_CAPABILITY = (8, 0)  # Ampere and later: bf16 tensor cores. Volta / Turing (V100 7.0, T4 7.5) emulate bf16
 SYNC_BN_BELOW = 8         # per-GPU batch under which BatchNorm statistics get noisy enough to hurt (sync_bn: auto)
-REPORT_EVERY_S = 1.0      # progress text and the finite-loss check read the device at most this often
+REPORT_EVERY_S = 1.0      # the progress text reads the device at most this often
+CHECK_EVERY = 50          # steps between finite-loss checks: a device read (+ under DDP an all-reduce), same step
+                          # on every rank, so all of them stop together instead of some waiting for the others
 
 
 def resolve_precision(precision: str, device: torch.device, recorded: str | None = None) -> str:
@@ -363,17 +365,23 @@ class Trainer:
             mean = (mean * i + parts) / (i + 1)
             finite &= torch.isfinite(parts).all()
             seen += len(images) * self.dist.world
-            if time.time() >= next_report or i == nb - 1:  # one host read a second, not one a step
+            if (i + 1) % CHECK_EVERY == 0 or i == nb - 1:
+                self._check_finite(finite, parts, epoch, i)
+            if bar is not self.loader and time.time() >= next_report:  # one read a second, not one a step
                 next_report = time.time() + REPORT_EVERY_S
-                if not finite:  # raise, don't train on: the run stays resumable from last.pt
-                    raise FloatingPointError(f"loss became non-finite by batch {i} of epoch {epoch} (now "
-                                             f"{parts.tolist()}); lower lr0 or use precision fp32")
-                if bar is not self.loader:
-                    m = mean.tolist()
-                    bar.set_postfix(box=f"{m[0]:.3f}", cls=f"{m[1]:.3f}", dfl=f"{m[2]:.3f}",
-                                    img_s=f"{seen / (time.time() - t0):.1f}")
+                m = mean.tolist()
+                bar.set_postfix(box=f"{m[0]:.3f}", cls=f"{m[1]:.3f}", dfl=f"{m[2]:.3f}",
+                                img_s=f"{seen / (time.time() - t0):.1f}")
         mean = D.all_reduce_sum(mean, self.dist)  # each rank holds its share of the global batch's loss
         return mean.tolist(), seen / max(time.time() - t0, 1e-9)
+
+    def _check_finite(self, finite: torch.Tensor, parts: torch.Tensor, epoch: int, i: int) -> None:
+        """Raise, don't train on (the run stays resumable from last.pt), on every rank when any saw a bad loss."""
+        bad = D.all_reduce_sum((~finite).float(), self.dist)
+        if bad.item() > 0:
+            raise FloatingPointError(f"loss became non-finite by batch {i} of epoch {epoch} (now {parts.tolist()}"
+                                     f"{' on this rank' if self.dist.enabled else ''}); lower lr0 or use precision "
+                                     "fp32")
 
     def optimizer_step(self) -> None:
         self.scaler.unscale_(self.optimizer)

@@ -209,7 +209,7 @@ def test_the_training_step_reads_nothing_back_per_step(synth_manifest, tmp_path,
     On a GPU each other read would stall the host until the GPU caught up."""
     trainer = Trainer(TrainConfig(**{**CPU, "batch": 2, "nbs": 4}), synth_manifest, tmp_path / "run",
                       progress=False)
-    monkeypatch.setattr(T, "REPORT_EVERY_S", float("inf"))
+    monkeypatch.setattr(T, "CHECK_EVERY", 10 ** 9)
     reads = []
 
     def counting(name):
@@ -231,6 +231,10 @@ def test_the_training_step_reads_nothing_back_per_step(synth_manifest, tmp_path,
     assert steps == 8
     # the epoch's end: the finite check, the mean loss for the log
     assert len(reads) <= 3, reads
+    reads.clear()
+    monkeypatch.setattr(T, "CHECK_EVERY", 4)
+    trainer.train_one_epoch(1)
+    assert len(reads) <= 4, reads  # + one finite check half-way (8 steps, every 4th)
 
 
 # 10. one gradient all-reduce per optimizer step ----------------------------------------------------------------
@@ -315,3 +319,19 @@ def test_a_time_budget_sets_the_epochs_to_what_fits(synth_manifest, tmp_path, mo
     assert ckpt["metrics"]["mAP50"] is not None  # the last epoch validated as the last
     log = (tmp_path / "run" / "train.log").read_text()
     assert "time budget 35 s at 10.0 s an epoch: 3 epochs" in log
+
+
+def test_a_non_finite_loss_raises_by_the_next_check(synth_manifest, tmp_path, monkeypatch):
+    trainer = Trainer(TrainConfig(**{**CPU, "batch": 2, "nbs": 2}), synth_manifest, tmp_path / "run", progress=False)
+    monkeypatch.setattr(T, "CHECK_EVERY", 3)
+    real, calls = trainer.loss_fn, {"n": 0}
+
+    def nan_from_the_second(*args, **kwargs):
+        calls["n"] += 1
+        loss, parts = real(*args, **kwargs)
+        return (loss, parts) if calls["n"] < 2 else (loss * float("nan"), parts * float("nan"))
+
+    trainer.loss_fn = nan_from_the_second
+    with pytest.raises(FloatingPointError, match="non-finite by batch 2 of epoch 0"):
+        trainer.train_one_epoch(0)
+    assert calls["n"] == 3
