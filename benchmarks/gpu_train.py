@@ -10,8 +10,8 @@ Three steps, made for a borrowed GPU machine (one command <= 10 min, ~15 min of 
   # 1. here, on the CPU side: ingest + split DroneNet's generalization subset, write a compact Ultralytics-layout
   #    copy (images re-encoded only as far as needed to fit the carry limit), the manifest, and the wheels the
   #    GPU image lacks (albumentations, jsonschema, faster-coco-eval, ultralytics, ... for Python 3.12)
-  python benchmarks/gpu_train.py prepare --out .gpu             # then: echo /.gpu/ >> .git/info/exclude
-  # 2. on the GPU machine, one call per side (each ~7.5 min), .gpu carried:
+  python benchmarks/gpu_train.py prepare --out .gpu             # .gpu*/ is git-ignored: it travels only when carried
+  # 2. on the GPU machine, one call per side (each ~7.5 min), .gpu carried (the device tool: carry [".gpu"]):
   bash benchmarks/gpu_train.sh dsops                            # writes $OUT/dsops.json
   bash benchmarks/gpu_train.sh ultralytics                      # writes $OUT/ultralytics.json
   # 3. here: the table
