@@ -7,14 +7,15 @@ stat per file.
 """
 from __future__ import annotations
 
+import functools
 import hashlib
 import importlib.metadata
-import importlib.util
 import json
 import os
 from pathlib import Path
 
 from dsops.core.io import atomic_write_json, sha256_file, sha256_json
+from dsops.pipeline.imports import module_file
 
 CACHE_VERSION = 1
 
@@ -88,40 +89,39 @@ def path_hash(path: Path, cache: HashCache) -> dict:
 
 
 def code_versions(modules: tuple[str, ...]) -> dict[str, str]:
-    """Per entry of a stage's CODE: a dsops module/package hashes its .py sources; anything else is an installed
+    """Per entry of a stage's code (dsops.pipeline.imports.import_closure): a dsops module hashes its own source
+    file (a package its ``__init__.py``: the closure lists each submodule it uses); anything else is an installed
     distribution and contributes its version (hashing site-packages would be slow and say no more)."""
     return {name: _source_hash(name) if name == "dsops" or name.startswith("dsops.") else _dist_version(name)
             for name in modules}
 
 
 def _source_hash(name: str) -> str:
-    spec = importlib.util.find_spec(name)
-    if spec is None:
+    path = module_file(name)
+    if path is None:
         raise ModuleNotFoundError(name)
-    if spec.submodule_search_locations:
-        files = sorted(p for loc in spec.submodule_search_locations for p in Path(loc).rglob("*.py")
-                       if "__pycache__" not in p.parts)
-        base = Path(next(iter(spec.submodule_search_locations)))
-    else:
-        files = [Path(spec.origin)]
-        base = Path(spec.origin).parent
-    h = hashlib.sha256()
-    for f in files:
-        h.update(f.relative_to(base).as_posix().encode() + b"\0" + f.read_bytes() + b"\0")
-    return h.hexdigest()
+    return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-# Import names whose distribution is named otherwise (importlib.metadata.packages_distributions() would find them,
-# but it reads every installed package's file list: seconds per call).
+# Import names whose distribution is named otherwise. importlib.metadata.packages_distributions() finds the rest,
+# but it reads every installed package's file list, so it is asked only for a name neither here nor a distribution.
 DISTRIBUTIONS = {"cv2": ("opencv-python-headless", "opencv-python", "opencv-contrib-python"), "PIL": ("Pillow",),
                  "yaml": ("PyYAML",), "sklearn": ("scikit-learn",), "onnxruntime": ("onnxruntime", "onnxruntime-gpu")}
 
 
 def _dist_version(name: str) -> str:
     top = name.split(".")[0]
-    for dist in DISTRIBUTIONS.get(top, (top,)):
-        try:
-            return f"{dist} {importlib.metadata.version(dist)}"
-        except importlib.metadata.PackageNotFoundError:
-            continue
+    for candidates in (lambda: DISTRIBUTIONS.get(top, (top,)), lambda: _all_distributions().get(top, ())):
+        for dist in candidates():
+            try:
+                return f"{dist} {importlib.metadata.version(dist)}"
+            except importlib.metadata.PackageNotFoundError:
+                continue
     return f"{top} not installed"
+
+
+@functools.lru_cache(maxsize=None)
+def _all_distributions() -> dict[str, list[str]]:
+    """Import name -> distributions, read only for a name that is not its distribution's and not in DISTRIBUTIONS
+    (a few tenths of a second, once per process)."""
+    return importlib.metadata.packages_distributions()

@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import difflib
 import importlib
-import importlib.util
 import inspect
 import pkgutil
 from dataclasses import dataclass
@@ -12,6 +11,7 @@ from typing import Callable
 
 from dsops.core import schema as core_schema
 from dsops.core.errors import DsopsError, UsageError
+from dsops.pipeline.imports import import_closure
 
 PACKAGE = "dsops.stages"
 
@@ -27,7 +27,7 @@ class StageKind:
     extra_inputs: bool
     outputs: dict[str, str]          # output name -> default file/folder name
     params_schema: str | None
-    code: tuple[str, ...]            # always starts with the stage module itself
+    code: tuple[str, ...]            # the dsops modules it imports (itself included), then other distributions
     description: str
     run: Callable
     wants_context: bool
@@ -86,10 +86,10 @@ def check_module(module: ModuleType, kind: str) -> StageKind:
             core_schema.load_schema(schema)
         except FileNotFoundError:
             raise bad(f"PARAMS_SCHEMA is {schema!r} but schemas/{schema}.schema.json does not exist") from None
-    code = (module.__name__,) + _names(module, "CODE", bad, default=(), dotted=True)
-    for name in code:
-        if name.startswith("dsops") and _find_spec(name) is None:
-            raise bad(f"CODE names {name!r}, which is not an importable module")
+    if hasattr(module, "CODE"):
+        raise bad("CODE is no longer read: the stage's code version is computed from the modules it imports "
+                  "(dsops.pipeline.imports); delete it")
+    code = import_closure(module.__name__)
     fn = getattr(module, "run", None)
     if not callable(fn):
         raise bad("no run(params, inputs, outputs) function")
@@ -102,23 +102,15 @@ def check_module(module: ModuleType, kind: str) -> StageKind:
                      check=getattr(module, "check", None))
 
 
-def _names(module, attr, bad, default=None, dotted=False) -> tuple[str, ...]:
+def _names(module, attr, bad, default=None) -> tuple[str, ...]:
     value = getattr(module, attr, default)
     if value is None:
         raise bad(f"{attr} is missing")
-    ok = (lambda v: all(p.isidentifier() for p in v.split("."))) if dotted else str.isidentifier
-    if isinstance(value, str) or not all(isinstance(v, str) and ok(v) for v in value):
-        raise bad(f"{attr} must be a tuple of {'module names' if dotted else 'identifiers'}, got {value!r}")
+    if isinstance(value, str) or not all(isinstance(v, str) and v.isidentifier() for v in value):
+        raise bad(f"{attr} must be a tuple of identifiers, got {value!r}")
     return tuple(value)
 
 
 def _first_line(doc: str | None) -> str:
     lines = (doc or "").strip().splitlines()
     return lines[0] if lines else ""
-
-
-def _find_spec(name: str):
-    try:
-        return importlib.util.find_spec(name)
-    except ModuleNotFoundError:
-        return None

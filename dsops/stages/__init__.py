@@ -6,7 +6,6 @@ The stage contract. ``dsops/stages/<kind>.py`` defines::
     INPUTS = ("manifest",)                 # required input names; the pipeline binds each to a path or NAME.OUTPUT
     OUTPUTS = ("manifest", "report")       # output names; the pipeline may give each a path (file or folder)
     PARAMS_SCHEMA = "stage-split"          # schemas/stage-split.schema.json validates ``params`` (or None: no params)
-    CODE = ("dsops.split",)                # modules/packages whose source is hashed as the stage's code version
     def run(params: dict, inputs: dict[str, Path], outputs: dict[str, Path]) -> dict:  # JSON-able summary
 
 Optional, all compatible with the above:
@@ -27,7 +26,7 @@ Optional, all compatible with the above:
                                            # for paths recorded *inside* outputs, e.g. a manifest's source root)
 
 How the runner treats a stage:
-- It checks the module (kind, names, schema, CODE) and binds the YAML to it when the pipeline is loaded, before
+- It checks the module (kind, names, schema) and binds the YAML to it when the pipeline is loaded, before
   anything runs; an unknown kind, input or output is an error listing what exists, with did-you-mean.
 - ``params`` arrive validated against PARAMS_SCHEMA, exactly as written (the stage applies its own defaults).
 - ``inputs`` are final, existing paths. ``outputs`` are fresh paths in a staging folder (WORKDIR/.staging/<stage>/):
@@ -35,8 +34,13 @@ How the runner treats a stage:
   the runner then moves them over the old ones. If ``run`` raises, nothing moves: earlier outputs stay.
 - Raise dsops.core.errors.DataError (bad data) or UsageError (bad params) with file, line, what and fix; the run
   stops with that message. Other exceptions are bugs and stop the run with their traceback.
-- The stage reruns when its params, code version (source of the stage module and of CODE; for a non-dsops entry
-  such as "albumentations", its installed version), inputs (content hash; a manifest by its content version) or
+- The stage's code version is computed, never listed: dsops.pipeline.imports reads the stage module's imports
+  (module level and inside functions, ``importlib.import_module`` of dsops names) and follows them through dsops,
+  with the ``__init__`` of every package on the way; each dsops module found contributes its source, each other
+  distribution imported (``albumentations``, ``torch``) its installed version. Import what you use, by name: code
+  reached some other way (``exec``, a path computed at run time) is not seen. A module that still defines CODE is
+  refused, so a stale hand list cannot come back.
+- The stage reruns when its params, code version, inputs (content hash; a manifest by its content version) or
   outputs (missing, or changed since they were written) differ from the lock file.
 - The summary dict goes into the lock file, the run log and `dsops run --json`; keep it small (counts, metrics).
 """

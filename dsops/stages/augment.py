@@ -6,7 +6,6 @@ INPUTS = ()
 OPTIONAL_INPUTS = ("pipeline",)       # a pipelines/augment/*.yaml file; absent: params.transforms or the default
 OUTPUTS = {"pipeline": "augment.yaml"}
 PARAMS_SCHEMA = "stage-augment"
-CODE = ("dsops.augment", "albumentations")
 DESCRIPTION = "validate an albumentations pipeline (pipelines/augment/*.yaml) and write the resolved one"
 
 

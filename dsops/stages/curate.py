@@ -14,8 +14,6 @@ INPUTS = ("manifest",)
 OPTIONAL_INPUTS = ("split_report",)   # a split stage's report: the card shows its counts and leakage audit
 OUTPUTS = {"report": "dedupe.json", "validation": "validation.json", "card": "card"}
 PARAMS_SCHEMA = "stage-curate"
-CODE = ("dsops.curate.dedupe", "dsops.curate.phash", "dsops.curate.search", "dsops.curate.verify",
-        "dsops.curate.cards", "dsops.split", "dsops.ingest", "dsops.core", "cv2", "matplotlib")
 DESCRIPTION = "validate + dedupe (exact, near, label conflicts) + data card (CARD/NAME.md and plots)"
 
 

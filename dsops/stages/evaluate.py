@@ -5,8 +5,6 @@ KIND = "evaluate"
 INPUTS = ("run", "manifest")
 OUTPUTS = {"report": "report.json", "markdown": "report.md", "predictions": "predictions.jsonl"}
 PARAMS_SCHEMA = "stage-evaluate"
-CODE = ("dsops.evaluate", "dsops.train.checkpoint", "dsops.models", "dsops.inference", "torch",
-        "faster_coco_eval")
 DESCRIPTION = "score a run's best.pt on a split (COCO mAP50 / mAP50-95, P, R per class and subset, speed)"
 
 

@@ -9,7 +9,6 @@ KIND = "export"
 INPUTS = ("run", "manifest")
 OUTPUTS = {"export": "export"}
 PARAMS_SCHEMA = "stage-export"
-CODE = ("dsops.export", "dsops.models", "dsops.inference", "dsops.evaluate", "onnxruntime", "onnx")
 DESCRIPTION = "FP32 ONNX -> ORT INT8 + RKNN INT8 (rk3588), one accuracy table, export.json and MODEL_CARD.md; " \
               "fails when INT8 loses more than max_map50_drop mAP50 points"
 

@@ -11,7 +11,6 @@ OPTIONAL_INPUTS = ("class_map",)   # a class-map YAML file (schemas/class-map.sc
 EXTRA_INPUTS = True                # every other input is one annotation source (a folder, data.yaml, list, JSON)
 OUTPUTS = {"manifest": "manifest.jsonl", "report": "report.json"}
 PARAMS_SCHEMA = "stage-ingest"
-CODE = ("dsops.ingest", "dsops.formats", "dsops.core", "cv2", "PIL")
 DESCRIPTION = "read annotation sources (VOC, YOLO, ...) into a manifest + report; bad images are quarantined"
 
 

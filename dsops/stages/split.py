@@ -7,8 +7,6 @@ KIND = "split"
 INPUTS = ("manifest",)
 OUTPUTS = {"manifest": "manifest.jsonl", "report": "report.json"}
 PARAMS_SCHEMA = "stage-split"
-CODE = ("dsops.split", "dsops.curate.dedupe", "dsops.curate.phash", "dsops.curate.search", "dsops.curate.verify",
-        "dsops.core", "cv2")
 DESCRIPTION = "subsets + stratified, group-aware train/val/test split (near duplicates, clips kept together)"
 
 

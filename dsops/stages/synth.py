@@ -7,7 +7,6 @@ KIND = "synth"
 INPUTS = ()
 OUTPUTS = {"dataset": "dataset"}
 PARAMS_SCHEMA = "synth"   # the same keys as a `dsops synth` config file
-CODE = ("dsops.synth", "dsops.deploy.camera", "dsops.deploy.classes", "numpy", "cv2")
 DESCRIPTION = "render synthetic drone images: images/, annotations/ (VOC), labels/ (YOLO), truth.json"
 
 

@@ -6,8 +6,6 @@ INPUTS = ("manifest",)
 OPTIONAL_INPUTS = ("augment",)        # the augment stage's resolved pipeline YAML
 OUTPUTS = {"run": "run"}
 PARAMS_SCHEMA = "train-config"        # the same keys as a `dsops train --config` file
-CODE = ("dsops.train", "dsops.data", "dsops.augment", "dsops.evaluate", "dsops.models", "dsops.inference",
-        "torch", "albumentations")
 DESCRIPTION = "train ADG-YOLO / YOLO11 / YOLOv8 (params: schemas/train-config.schema.json) into a run folder"
 
 

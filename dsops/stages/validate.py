@@ -9,7 +9,6 @@ KIND = "validate"
 INPUTS = ("manifest",)
 OUTPUTS = {"report": "report.json"}
 PARAMS_SCHEMA = "stage-validate"
-CODE = ("dsops.ingest", "dsops.core", "cv2", "PIL")
 DESCRIPTION = "re-check a manifest's images and boxes; fail when errors (or warnings) pass the limits"
 
 

@@ -151,7 +151,10 @@ def test_lock_file_matches_its_schema_and_records_every_stage(toy_pipeline):
     entry = lock["stages"]["count"]
     assert entry["inputs"]["items"]["path"] == "make/items" and entry["inputs"]["items"]["type"] == "dir"
     assert entry["outputs"]["count"]["path"] == "count/count.json"
-    assert set(entry["code"]["modules"]) == {"dsops.stages.toy_count", "dsops.core.io"}
+    # the code version covers what the stage imports, found by dsops.pipeline.imports, and nothing it does not
+    assert {"dsops", "dsops.stages", "dsops.stages.toy_count", "dsops.core", "dsops.core.io"} <= \
+        set(entry["code"]["modules"])
+    assert not any(m.startswith(("dsops.formats", "dsops.train")) for m in entry["code"]["modules"])
     assert entry["summary"] == {"count": 6}
     # the stage saw its final location through the context, though it wrote to staging
     assert lock["stages"]["make"]["summary"]["final"] == str(toy_pipeline.parent / "work" / "make" / "items")

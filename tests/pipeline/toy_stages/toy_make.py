@@ -3,7 +3,6 @@ KIND = "toy_make"
 INPUTS = ()
 OUTPUTS = {"items": "items"}
 PARAMS_SCHEMA = "stage-toy_make"
-CODE = ()
 
 
 def run(params, inputs, outputs, *, context):

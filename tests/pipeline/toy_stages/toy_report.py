@@ -7,7 +7,6 @@ KIND = "toy_report"
 INPUTS = ("count",)
 OUTPUTS = ("report",)
 PARAMS_SCHEMA = "stage-toy_report"
-CODE = ()
 
 
 def run(params, inputs, outputs):
