@@ -28,7 +28,11 @@ Optional, all compatible with the above:
 How the runner treats a stage:
 - It checks the module (kind, names, schema) and binds the YAML to it when the pipeline is loaded, before
   anything runs; an unknown kind, input or output is an error listing what exists, with did-you-mean.
-- ``params`` arrive validated against PARAMS_SCHEMA, exactly as written (the stage applies its own defaults).
+- ``params`` arrive validated against PARAMS_SCHEMA, exactly as written. One default per setting: a setting that
+  feeds a config dataclass or a function keyword is passed only when given (``{k: params[k] for k in KEYS if k in
+  params}``), so the dataclass / signature default applies; only the stage's own settings (gates such as
+  ``max_errors``) default in ``params.get(KEY, DEFAULT)``. A ``default`` in the schema documents it and
+  tests/stages/test_params_defaults.py checks that it is the code's.
 - ``inputs`` are final, existing paths. ``outputs`` are fresh paths in a staging folder (WORKDIR/.staging/<stage>/):
   nothing exists there yet, a folder output is created by the stage. Every output must exist when ``run`` returns;
   the runner then moves them over the old ones. If ``run`` raises, nothing moves: earlier outputs stay.

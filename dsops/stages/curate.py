@@ -35,8 +35,7 @@ def run(params: dict, inputs: dict[str, Path], outputs: dict[str, Path], *, cont
         raise DataError(f"validation found {validation.errors} errors (max_errors {max_errors}):\n"
                         + validation.summary(), file=str(inputs["manifest"]),
                         fix=f"see `dsops validate {inputs['manifest']}`; fix the data, or raise max_errors")
-    cfg = dedupe.DedupeConfig(threshold=params.get("threshold", 10), verify=params.get("verify", True),
-                              min_inliers=params.get("min_inliers", 30))
+    cfg = dedupe.DedupeConfig(**{k: params[k] for k in ("threshold", "verify", "min_inliers") if k in params})
     t0 = time.perf_counter()
     res = dedupe.find_duplicates(manifest, cfg, cache=cache_path(params, context), progress=context.progress)
     report = dedupe.dedupe_report(manifest, res, cfg, time.perf_counter() - t0)

@@ -11,10 +11,9 @@ DESCRIPTION = "score a run's best.pt on a split (COCO mAP50 / mAP50-95, P, R per
 def run(params: dict, inputs: dict, outputs: dict) -> dict:
     from dsops.evaluate.run import evaluate_weights
 
-    r = evaluate_weights(inputs["run"], manifest=inputs["manifest"], split=params.get("split", "test"),
-                         subset=params.get("subset"), imgsz=params.get("imgsz"), conf=params.get("conf", 0.001),
-                         iou=params.get("iou", 0.7), batch=params.get("batch", 16),
-                         precision=params.get("precision", "fp32"), progress=False,
+    # each setting's default is evaluate_weights' own (tests/stages/test_params_defaults.py)
+    given = {k: params[k] for k in ("split", "subset", "imgsz", "conf", "iou", "batch", "precision") if k in params}
+    r = evaluate_weights(inputs["run"], manifest=inputs["manifest"], progress=False, **given,
                          paths={"json": outputs["report"], "markdown": outputs["markdown"],
                                 "predictions": outputs["predictions"]})
     out = {k: r[k] for k in ("split", "images", "instances", "mAP50", "mAP50_95", "precision", "recall")}

@@ -26,9 +26,9 @@ def run(params: dict, inputs: dict[str, Path], outputs: dict[str, Path], *, cont
             raise UsageError("class map given twice: as the input class_map and as params.class_map",
                              fix="keep one of them")
         class_map = ClassMap.from_dict(params["class_map"])
-    options = {k: params[k] for k in ("hair_fraction", "hair_px", "follow_links") if k in params}
-    manifest, report = ingest(specs, name=params["name"], class_map=class_map, decode=params.get("decode", True),
-                              progress=context.show_progress, **options)
+    options = {k: params[k] for k in ("decode", "hair_fraction", "hair_px", "follow_links") if k in params}
+    manifest, report = ingest(specs, name=params["name"], class_map=class_map, progress=context.show_progress,
+                              **options)
     report.write(outputs["report"])
     if not report.images_accepted:
         raise DataError(f"no image was accepted ({report.images_seen} seen, {report.images_quarantined} "

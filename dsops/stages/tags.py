@@ -20,7 +20,7 @@ def run(params: dict, inputs: dict[str, Path], outputs: dict[str, Path], *, cont
 
     manifest = Manifest.read(inputs["manifest"])
     new, summary = apply_tags(manifest, TagSnapshot.read(inputs["tags"]),
-                              drop_excluded=params.get("drop_excluded", False))
+                              **{k: params[k] for k in ("drop_excluded",) if k in params})
     version = new.write(outputs["manifest"])
     context.log.info("%d samples, %d retagged, %d excluded dropped", summary["samples"], summary["changed"],
                      summary["dropped_excluded"])

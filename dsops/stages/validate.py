@@ -17,7 +17,8 @@ def run(params: dict, inputs: dict[str, Path], outputs: dict[str, Path], *, cont
     from dsops.ingest.validate import validate_manifest
 
     manifest = Manifest.read(inputs["manifest"])
-    report = validate_manifest(manifest, decode=params.get("decode", True), progress=context.show_progress)
+    report = validate_manifest(manifest, progress=context.show_progress,
+                               **{k: params[k] for k in ("decode",) if k in params})
     max_errors, max_warnings = params.get("max_errors", 0), params.get("max_warnings")
     if report.errors > max_errors or (max_warnings is not None and report.warnings > max_warnings):
         # The gate fails the stage, so its report is not kept: the message carries what the report would say.
