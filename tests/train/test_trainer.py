@@ -35,7 +35,7 @@ def test_two_epoch_run_writes_every_artefact(synth_manifest, tmp_path):
     assert record["manifest"]["sha256"] and record["splits"]["train"]["count"] == 16
     assert record["augment"]["albumentations"]["__version__"] == "2.0.8"
     assert record["execution"]["precision"] == "fp32" and record["seed"] == 3
-    assert record["versions"]["torch"] == torch.__version__.split("+")[0] or record["versions"]["torch"]
+    assert str(record["versions"]["torch"]).split("+")[0] == torch.__version__.split("+")[0]   # local tag aside
     rows = list(csv.DictReader(open(run / "results.csv")))
     assert [int(r["epoch"]) for r in rows] == [0, 1] and rows[-1]["metrics/mAP50"] != ""
     ckpt = torch.load(run / "last.pt", weights_only=True)  # the safe unpickler reads everything in it
