@@ -88,8 +88,11 @@ def test_crossing_targets_keep_their_ids(match):
         tb = np.array([t[f] for t in truths])
         pairs = match_truth(tb, np.array([o.xyxy for o in outs]).reshape(-1, 4))
         assign.append({g: outs[e].id for g, e in pairs})
-    assert id_switches(assign) == 0 if match == "mahalanobis" else id_switches(assign) <= 2
-    assert len({i for a in assign for i in a.values()}) == 2 if match == "mahalanobis" else True
+    # both matchers carry each target through the crossing on its own id (measured: 0 switches, 2 ids, 98.7 % of
+    # target-frames matched, on seeds 4-9); the coverage keeps "no switches" from passing on tracks that never form
+    assert sum(len(a) for a in assign) >= 0.95 * 2 * len(assign)
+    assert id_switches(assign) == 0
+    assert len({i for a in assign for i in a.values()}) == 2
 
 
 def test_id_switch_counter():
