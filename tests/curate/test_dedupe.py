@@ -78,13 +78,17 @@ def test_label_conflicts_flag_disagreeing_copies(planted, tmp_path):
     p = next(p for p in pairs if p.transform == "crop4" and m.samples[index[p.copy]].boxes)
     i = index[p.copy]
     flipped = m.samples[i].replace(boxes=[Box(1 - b.cls, *b.xyxy) for b in m.samples[i].boxes])
-    dup_of_photo0 = m.samples[0].replace(image="photo00.jpg", source="exact", boxes=())
+    # the same photo (same bytes) listed again by a second source, its boxes lost: an exact duplicate whose count
+    # disagrees (the photo must have boxes, or the two would agree)
+    j = next(k for k, s in enumerate(m.samples) if s.source == "photos" and s.boxes and k != i)
+    unlabelled_copy = m.samples[j].replace(source="exact", boxes=())
     bad = Manifest(m.name, m.classes, m.sources + [Source("exact", m.source("photos").root, "synth")],
-                   m.samples[:i] + [flipped] + m.samples[i + 1:] + [dup_of_photo0])
+                   m.samples[:i] + [flipped] + m.samples[i + 1:] + [unlabelled_copy])
     res = dedupe.find_duplicates(bad, cache=tmp_path / "c.json")
-    kinds = {(c["reason"], c["kind"]) for c in res.conflicts}
-    assert ("near", "class") in kinds and len(res.exact) == 1
-    assert ("exact", "count") in kinds or not m.samples[0].boxes
+    got = {(c["reason"], c["kind"], frozenset((c["a"], c["b"]))) for c in res.conflicts}
+    assert len(res.exact) == 1
+    assert got == {("near", "class", frozenset((p.original, p.copy))),
+                   ("exact", "count", frozenset((m.samples[j].key, unlabelled_copy.key)))}
     doc = dedupe.dedupe_report(bad, res, dedupe.DedupeConfig())
     from dsops.core.schema import validate
 
