@@ -51,7 +51,10 @@ def test_job_paths_are_absolute_because_the_worker_runs_in_its_own_folder(tmp_pa
 def test_the_environment_reports_its_toolkit_and_pins(rknn_py):
     v = rknn_env.probe(rknn_py)
     assert v["rknn-toolkit2"] in ("2.5.0", "2.3.2")
-    assert v["numpy"].startswith("1.26") and v["onnx"] <= "1.18.0"
+    # as versions, not strings: "1.9.0" <= "1.18.0" is False as text; packaging comes with pytest
+    from packaging.version import Version
+
+    assert Version(v["numpy"]).release[:2] == (1, 26) and Version(v["onnx"]) <= Version("1.18.0")
 
 
 def test_a_missing_environment_says_how_to_create_it(tmp_path):
