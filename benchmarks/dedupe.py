@@ -22,7 +22,7 @@ DRONENET = Path(os.environ.get("DSOPS_DRONENET", ROOT.parent / "shared" / "datas
 
 
 def dronenet(tmp: Path) -> None:
-    from dsops.curate import dedupe, plant
+    from dsops.similarity import duplicates, plant
     from dsops.ingest import ClassMap, SourceSpec, ingest
 
     spec = SourceSpec(str(DRONENET / "normalized-labels"), "yolo", "generalization",
@@ -31,7 +31,7 @@ def dronenet(tmp: Path) -> None:
     cache = tmp / "cache.json"
     for label in ("cold (hash + check)", "cached"):
         t = time.perf_counter()
-        res = dedupe.find_duplicates(m, cache=cache)
+        res = duplicates.find_duplicates(m, cache=cache)
         dt = time.perf_counter() - t
         sizes = sorted((len(c) for c in res.clusters), reverse=True)
         print(f"DroneNet {len(m)} images, {label}: {dt:.1f} s; {res.candidates} candidates, {len(res.near)} near "
@@ -39,7 +39,7 @@ def dronenet(tmp: Path) -> None:
               f"{len(res.conflicts)} label conflicts")
     t = time.perf_counter()
     pm, pairs = plant.plant(m, tmp / "planted", 180, seed=1)
-    res = dedupe.find_duplicates(pm, cache=cache)
+    res = duplicates.find_duplicates(pm, cache=cache)
     r = plant.recall(res.links(), pm, pairs)
     print(f"DroneNet + 180 planted copies: recall {r['found']}/{r['planted']} "
           + ", ".join(f"{k} {v['found']}/{v['planted']}" for k, v in r["by_transform"].items())
@@ -48,8 +48,8 @@ def dronenet(tmp: Path) -> None:
 
 def synthetic(n: int, radius: int) -> None:
     """n images' hash sets (11 windows each): random codes, 5 % of them planted copies a few bits away."""
-    from dsops.curate.dedupe import candidate_pairs
-    from dsops.curate.phash import WINDOWS
+    from dsops.similarity.duplicates import candidate_pairs
+    from dsops.similarity.phash import WINDOWS
 
     rng = np.random.default_rng(0)
     k = len(WINDOWS)

@@ -23,7 +23,7 @@ examples:
 
 def add_arguments(p) -> None:
     from dsops.commands.split import DEFAULT_CACHE
-    from dsops.curate.dedupe import DedupeConfig
+    from dsops.similarity.duplicates import DedupeConfig
 
     d = DedupeConfig()
     p.add_argument("manifest", help="manifest (.jsonl)")
@@ -46,17 +46,18 @@ def run(args) -> int:
     from dsops.core.errors import UsageError
     from dsops.core.io import atomic_write_json
     from dsops.core.manifest import Manifest
-    from dsops.curate import dedupe, plant
+    from dsops.curate import dedupe
+    from dsops.similarity import duplicates, plant
 
     manifest = Manifest.read(args.manifest)
-    cfg = dedupe.DedupeConfig(threshold=args.threshold, verify=not args.no_verify, min_inliers=args.min_inliers)
+    cfg = duplicates.DedupeConfig(threshold=args.threshold, verify=not args.no_verify, min_inliers=args.min_inliers)
     pairs = None
     if args.plant:
         if not args.plant_dir:
             raise UsageError("--plant needs --plant-dir for the copies", fix="e.g. --plant-dir /tmp/planted")
         manifest, pairs = plant.plant(manifest, args.plant_dir, args.plant)
     t0 = time.perf_counter()
-    res = dedupe.find_duplicates(manifest, cfg, cache=args.cache or None, progress=_progress())
+    res = duplicates.find_duplicates(manifest, cfg, cache=args.cache or None, progress=_progress())
     doc = dedupe.dedupe_report(manifest, res, cfg, time.perf_counter() - t0)
     if pairs is not None:
         doc["planted"] = plant.recall(res.links(), manifest, pairs)

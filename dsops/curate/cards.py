@@ -16,6 +16,7 @@ import numpy as np
 from dsops.core.io import atomic_write_bytes, atomic_write_text
 from dsops.core.manifest import Manifest
 from dsops.core.types import SPLITS
+from dsops.split.splitter import split_statistics
 
 BOX_CONVENTION = ("x1, y1, x2, y2 in continuous pixel coordinates, origin at the top-left corner of the top-left "
                   "pixel, x right, y down; width = x2 - x1. A box over the whole W x H image is (0, 0, W, H). "
@@ -107,7 +108,6 @@ def render_card(manifest: Manifest, *, meta: dict | None = None, split_report: d
                 ) -> tuple[str, dict[str, callable]]:
     """(markdown text, {png file name: writer(path)}) of the card; nothing is written here."""
     from dsops.deploy.classes import CLASS_WIDTHS
-    from dsops.split.splitter import split_statistics
 
     meta = dict(meta or {})
     name = name or manifest.name

@@ -9,7 +9,7 @@ from collections import Counter, defaultdict
 from typing import Sequence
 
 from dsops.core.types import Sample
-from dsops.split.groups import Link
+from dsops.similarity.groups import Link
 
 
 def audit(samples: Sequence[Sample], links: Sequence[Link]) -> dict:

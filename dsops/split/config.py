@@ -11,6 +11,7 @@ import os
 from dataclasses import asdict, dataclass, field
 
 from dsops.core.errors import UsageError
+from dsops.similarity.duplicates import DedupeConfig
 
 PAPER_TEST = {"custom": 534 / 2670, "generalization": 301 / 2664}
 
@@ -40,7 +41,8 @@ class SubsetTarget:
 
 @dataclass(frozen=True)
 class NearDuplicateConfig:
-    """Near-duplicate links for the split; the fields after ``enabled`` are dsops.curate.dedupe.DedupeConfig's."""
+    """Near-duplicate links for the split; the fields after ``enabled`` are those of
+    dsops.similarity.duplicates.DedupeConfig."""
 
     enabled: bool = True
     threshold: int = 10        # hash distance (of 64 bits) at or under which two images are candidates
@@ -50,9 +52,7 @@ class NearDuplicateConfig:
     def to_dict(self) -> dict:
         return asdict(self)
 
-    def dedupe_config(self):
-        from dsops.curate.dedupe import DedupeConfig
-
+    def dedupe_config(self) -> DedupeConfig:
         return DedupeConfig(threshold=self.threshold, verify=self.verify, min_inliers=self.min_inliers)
 
 

@@ -16,7 +16,9 @@ from dsops.core.types import SPLITS, Sample
 from dsops.split import assign as assign_mod
 from dsops.split.audit import audit
 from dsops.split.config import SplitConfig
-from dsops.split.groups import Link, build_groups, exact_links, manifest_group_links, sequence_links
+from dsops.similarity import duplicates
+from dsops.similarity.groups import Link, build_groups, exact_links
+from dsops.split.groups import manifest_group_links, sequence_links
 
 REPORT_KIND = "dsops.split-report"
 SCHEMA_VERSION = 1
@@ -80,16 +82,15 @@ def resolve_subsets(manifest: Manifest, config: SplitConfig) -> tuple[list[str],
 
 def collect_links(manifest: Manifest, config: SplitConfig, *, hashes: np.ndarray | None = None,
                   cache: str | os.PathLike | None = None,
-                  progress: Callable[[Iterable], Iterable] | None = None) -> tuple[list[Link], object | None]:
+                  progress: Callable[[Iterable], Iterable] | None = None
+                  ) -> tuple[list[Link], duplicates.DuplicateResult | None]:
     """Every link that ties images to one side: exact, near (when enabled), sequence and manifest group."""
-    from dsops.curate import dedupe  # dedupe uses split.groups; import here to keep the packages acyclic
-
     samples = manifest.samples
     links = exact_links(samples)
     dup = None
     if config.near_duplicates.enabled:
-        dup = dedupe.find_duplicates(manifest, config.near_duplicates.dedupe_config(), hashes=hashes, cache=cache,
-                                     progress=progress)
+        dup = duplicates.find_duplicates(manifest, config.near_duplicates.dedupe_config(), hashes=hashes,
+                                         cache=cache, progress=progress)
         links = dup.links()
     links += sequence_links(samples, config.sequence_pattern)
     links += manifest_group_links(samples)

@@ -24,6 +24,7 @@ def run(params: dict, inputs: dict[str, Path], outputs: dict[str, Path], *, cont
     from dsops.core.io import atomic_write_json
     from dsops.core.manifest import Manifest
     from dsops.curate import dedupe
+    from dsops.similarity import duplicates
     from dsops.curate.cards import write_card
     from dsops.ingest.validate import validate_manifest
     from dsops.stages.split import cache_path
@@ -35,9 +36,9 @@ def run(params: dict, inputs: dict[str, Path], outputs: dict[str, Path], *, cont
         raise DataError(f"validation found {validation.errors} errors (max_errors {max_errors}):\n"
                         + validation.summary(), file=str(inputs["manifest"]),
                         fix=f"see `dsops validate {inputs['manifest']}`; fix the data, or raise max_errors")
-    cfg = dedupe.DedupeConfig(**{k: params[k] for k in ("threshold", "verify", "min_inliers") if k in params})
+    cfg = duplicates.DedupeConfig(**{k: params[k] for k in ("threshold", "verify", "min_inliers") if k in params})
     t0 = time.perf_counter()
-    res = dedupe.find_duplicates(manifest, cfg, cache=cache_path(params, context), progress=context.progress)
+    res = duplicates.find_duplicates(manifest, cfg, cache=cache_path(params, context), progress=context.progress)
     report = dedupe.dedupe_report(manifest, res, cfg, time.perf_counter() - t0)
     limit = params.get("max_label_conflicts")
     if limit is not None and len(res.conflicts) > limit:

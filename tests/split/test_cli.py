@@ -12,7 +12,7 @@ from dsops.core.schema import validate
 @pytest.fixture(scope="module")
 def data(tmp_path_factory):
     """dsops synth -> ingest (the user's path), 24 images, plus 6 planted copies and darknet-style lists."""
-    from dsops.curate import plant
+    from dsops.similarity import plant
     from dsops.ingest import ClassMap, SourceSpec, ingest
     from dsops.synth import SynthConfig, render_dataset
 

@@ -10,7 +10,7 @@ import pytest
 from dsops.core import Box, Manifest, Sample, Source
 from dsops.core.io import sha256_file
 from dsops.core.schema import validate
-from dsops.curate import plant
+from dsops.similarity import plant
 from dsops.split import SplitConfig, split_manifest
 from dsops.split.splitter import apply_list_splits, audit_split
 

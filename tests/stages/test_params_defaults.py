@@ -21,7 +21,7 @@ from dsops.pipeline.registry import known_kinds, load_kind
 
 def _bindings() -> dict:
     """kind -> [(schema keys, dataclass or function their defaults live in)]."""
-    from dsops.curate.dedupe import DedupeConfig
+    from dsops.similarity.duplicates import DedupeConfig
     from dsops.curate.tags import apply_tags
     from dsops.evaluate.run import evaluate_weights
     from dsops.export.config import ExportConfig

@@ -18,6 +18,8 @@ from dsops.core.image import read_image
 from dsops.core.io import sha256_file
 from dsops.core.manifest import Manifest
 from dsops.core.types import Box, Sample, Source
+from dsops.similarity import verify
+from dsops.similarity.groups import build_groups
 
 # name -> (left, top, right, bottom) crop fractions, scale, JPEG quality
 TRANSFORMS: dict[str, tuple[tuple[float, float, float, float], float, int]] = {
@@ -72,8 +74,6 @@ def plant(manifest: Manifest, out_dir: str | os.PathLike, count: int, *, seed: i
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    from dsops.curate import verify
-
     names = {src.name for src in manifest.sources}
     source_name = next(n for n in ("planted", *(f"planted{k}" for k in range(2, 10_000))) if n not in names)
     rng = np.random.default_rng(seed)
@@ -103,8 +103,6 @@ def plant(manifest: Manifest, out_dir: str | os.PathLike, count: int, *, seed: i
 
 def recall(result_links, manifest: Manifest, pairs: list[Planted]) -> dict:
     """Share of planted pairs the dedupe linked (directly or through its cluster), per transform."""
-    from dsops.split.groups import build_groups
-
     index = {s.key: i for i, s in enumerate(manifest.samples)}
     comp = {}
     for c in build_groups(len(manifest.samples), result_links):

@@ -4,8 +4,9 @@ import pytest
 
 from dsops.core import Box, Manifest, Sample, Source
 from dsops.core.io import sha256_file
-from dsops.curate import dedupe, phash, plant
-from dsops.curate.search import hamming, radius_pairs
+from dsops.curate import dedupe
+from dsops.similarity import duplicates, phash, plant
+from dsops.similarity.search import hamming, radius_pairs
 
 
 @pytest.mark.parametrize("radius", [0, 3, 8, 10, 13])
@@ -49,7 +50,7 @@ def planted(photos, tmp_path_factory):
 
 def test_every_planted_copy_is_found_and_nothing_else(planted, tmp_path):
     m, pairs = planted
-    res = dedupe.find_duplicates(m, dedupe.DedupeConfig(), cache=tmp_path / "cache.json")
+    res = duplicates.find_duplicates(m, duplicates.DedupeConfig(), cache=tmp_path / "cache.json")
     got = {frozenset((m.samples[p.a].key, m.samples[p.b].key)) for p in res.near}
     want = {frozenset((p.original, p.copy)) for p in pairs}
     assert want <= got, sorted(map(sorted, want - got))
@@ -63,7 +64,7 @@ def test_every_planted_copy_is_found_and_nothing_else(planted, tmp_path):
 def test_hash_distance_alone_misses_crops_at_a_tight_radius(planted):
     """Why windows: a 5 % one-side crop moves every DCT frequency; full-image hashes alone lose it."""
     m, pairs = planted
-    hashes = dedupe.hash_manifest(m)
+    hashes = duplicates.hash_manifest(m)
     index = {s.key: i for i, s in enumerate(m.samples)}
     crops = [p for p in pairs if p.transform == "crop5-left"]
     full_only = [int(hamming(hashes[index[p.original], 0], hashes[index[p.copy], 0])) for p in crops]
@@ -84,12 +85,12 @@ def test_label_conflicts_flag_disagreeing_copies(planted, tmp_path):
     unlabelled_copy = m.samples[j].replace(source="exact", boxes=())
     bad = Manifest(m.name, m.classes, m.sources + [Source("exact", m.source("photos").root, "synth")],
                    m.samples[:i] + [flipped] + m.samples[i + 1:] + [unlabelled_copy])
-    res = dedupe.find_duplicates(bad, cache=tmp_path / "c.json")
+    res = duplicates.find_duplicates(bad, cache=tmp_path / "c.json")
     got = {(c["reason"], c["kind"], frozenset((c["a"], c["b"]))) for c in res.conflicts}
     assert len(res.exact) == 1
     assert got == {("near", "class", frozenset((p.original, p.copy))),
                    ("exact", "count", frozenset((m.samples[j].key, unlabelled_copy.key)))}
-    doc = dedupe.dedupe_report(bad, res, dedupe.DedupeConfig())
+    doc = dedupe.dedupe_report(bad, res, duplicates.DedupeConfig())
     from dsops.core.schema import validate
 
     validate(doc, "dedupe-report")
@@ -97,12 +98,12 @@ def test_label_conflicts_flag_disagreeing_copies(planted, tmp_path):
 
 def test_cache_makes_the_second_run_read_no_image(planted, tmp_path, monkeypatch):
     m, _ = planted
-    first = dedupe.find_duplicates(m, cache=tmp_path / "cache.json")
+    first = duplicates.find_duplicates(m, cache=tmp_path / "cache.json")
 
     def no_reading(*a, **k):
         raise AssertionError("hashed or decoded again despite the cache")
 
     monkeypatch.setattr(phash, "hash_file", no_reading)
-    monkeypatch.setattr(dedupe.verify, "features", no_reading)
-    second = dedupe.find_duplicates(m, cache=tmp_path / "cache.json")
+    monkeypatch.setattr(duplicates.verify, "features", no_reading)
+    second = duplicates.find_duplicates(m, cache=tmp_path / "cache.json")
     assert second.near == first.near

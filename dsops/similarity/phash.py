@@ -23,6 +23,7 @@ import numpy as np
 from dsops.core.cpus import usable_cores
 from dsops.core.errors import DataError
 from dsops.core.io import atomic_write_json
+from dsops.similarity.verify import VERIFY_VERSION
 
 # (x0, y0, x1, y1) as fractions of width / height. Index 0 must be the full image.
 WINDOWS: tuple[tuple[float, float, float, float], ...] = (
@@ -73,8 +74,6 @@ class DedupeCache:
     """
 
     def __init__(self, path: str | os.PathLike | None):
-        from dsops.curate.verify import VERIFY_VERSION
-
         self.path = Path(path) if path else None
         self.verify_version = VERIFY_VERSION
         self.hashes: dict[str, np.ndarray] = {}
