@@ -42,8 +42,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from dsops.core.errors import DataError  # noqa: E402
-from dsops.deploy.camera import PROFILES  # noqa: E402
-from dsops.deploy.classes import CLASS_WIDTHS  # noqa: E402
+from dsops.optics.camera import PROFILES  # noqa: E402
+from dsops.optics.classes import CLASS_WIDTHS  # noqa: E402
 from dsops.deploy.ekf import EKFConfig  # noqa: E402
 from dsops.deploy.metrics import match_truth, mean_relative_error  # noqa: E402
 from dsops.deploy.ranging import Measurement, Ranger, calibrate  # noqa: E402

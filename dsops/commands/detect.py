@@ -75,7 +75,7 @@ def run(args) -> int:
 
     from tqdm import tqdm
 
-    from dsops.deploy.camera import get_camera
+    from dsops.optics.camera import get_camera
     from dsops.deploy.detect import DetectConfig, RecordWriter, annotate, detect_stream, open_source
     from dsops.deploy.refine import RefineConfig
     from dsops.deploy.runtime import load_backend

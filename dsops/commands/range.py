@@ -102,8 +102,8 @@ def run(args) -> int:
     from pathlib import Path
 
     from dsops.commands.detect import parse_widths
-    from dsops.deploy.camera import PROFILES, get_camera, save_camera
-    from dsops.deploy.classes import CLASS_TABLE
+    from dsops.optics.camera import PROFILES, get_camera, save_camera
+    from dsops.optics.classes import CLASS_TABLE
     from dsops.deploy.ranging import Ranger, calibrate, class_widths
 
     if args.range_cmd == "classes":

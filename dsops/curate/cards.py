@@ -16,6 +16,7 @@ import numpy as np
 from dsops.core.io import atomic_write_bytes, atomic_write_text
 from dsops.core.manifest import Manifest
 from dsops.core.types import SPLITS
+from dsops.optics.classes import CLASS_WIDTHS
 from dsops.split.splitter import split_statistics
 
 BOX_CONVENTION = ("x1, y1, x2, y2 in continuous pixel coordinates, origin at the top-left corner of the top-left "
@@ -107,8 +108,6 @@ def render_card(manifest: Manifest, *, meta: dict | None = None, split_report: d
                 dedupe_report: dict | None = None, validation: dict | None = None, name: str | None = None
                 ) -> tuple[str, dict[str, callable]]:
     """(markdown text, {png file name: writer(path)}) of the card; nothing is written here."""
-    from dsops.deploy.classes import CLASS_WIDTHS
-
     meta = dict(meta or {})
     name = name or manifest.name
     stats = split_statistics(manifest.samples, manifest.classes)
@@ -165,7 +164,7 @@ def render_card(manifest: Manifest, *, meta: dict | None = None, split_report: d
     per_class = Counter(b.cls for s in manifest.samples for b in s.boxes)
     md.append(_table(["id", "class", "boxes", "physical width (m)"],
                      [[i, c, per_class[i], _width(widths.get(c))] for i, c in enumerate(manifest.classes)]) + "\n")
-    md.append("\nWidths are the span ranging uses (D = W f / (p s)); the table lives in dsops/deploy/classes.py.\n")
+    md.append("\nWidths are the span ranging uses (D = W f / (p s)); the table lives in dsops/optics/classes.py.\n")
 
     md.append("## Counts per subset, split and class\n")
     rows = []

@@ -21,7 +21,7 @@ import numpy as np
 
 from dsops.core.errors import UsageError
 from dsops.core.image import read_image  # the one reader (stored pixels, EXIF ignored), as training reads them
-from dsops.deploy.camera import Camera
+from dsops.optics.camera import Camera
 from dsops.deploy.ranging import Ranger
 from dsops.deploy.refine import RefineConfig, refine
 from dsops.deploy.tracker import Tracker, TrackerConfig

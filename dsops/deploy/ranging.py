@@ -1,6 +1,6 @@
 """Similar-triangle monocular ranging, D = W * f / (p * s), and its calibration from frames at known distances.
 
-W is the class's physical width (dsops.deploy.classes, per-class overrides), f / s the camera's focal length in
+W is the class's physical width (dsops.optics.classes, per-class overrides), f / s the camera's focal length in
 pixels (Camera.focal_px: focal_mm / pixel pitch, or the calibrated value), p the box width in pixels, measured
 from the (filtered) box after undistorting its edge midpoints when the camera profile has OpenCV intrinsics. A class
 without a known width gets no distance, and the result says why.
@@ -12,8 +12,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from dsops.core.errors import DataError
-from dsops.deploy.camera import Camera
-from dsops.deploy.classes import CLASS_WIDTHS
+from dsops.optics.camera import Camera
+from dsops.optics.classes import CLASS_WIDTHS
 
 
 @dataclass(frozen=True)

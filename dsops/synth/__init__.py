@@ -1,6 +1,6 @@
 """Synthetic drones with exact truth: pinhole-projected 3D-ish models on procedural backgrounds (`dsops synth`)."""
-from dsops.deploy.camera import PROFILES, Camera, get_camera
-from dsops.deploy.classes import CLASS_WIDTHS, CLASSES
+from dsops.optics.camera import PROFILES, Camera, get_camera
+from dsops.optics.classes import CLASS_WIDTHS, CLASSES
 from dsops.synth.dataset import (SequenceConfig, SynthConfig, SynthObject, read_truth, render_clip,
                                  render_dataset, render_image)
 from dsops.synth.render import Pose

@@ -23,8 +23,8 @@ from dsops import __version__
 from dsops.core.errors import UsageError
 from dsops.core.io import atomic_write_json
 from dsops.core.types import Box
-from dsops.deploy.camera import PROFILES, Camera, get_camera, save_camera
-from dsops.deploy.classes import CLASSES, GENERIC_WIDTH_RANGE, CLASS_WIDTHS
+from dsops.optics.camera import PROFILES, Camera, get_camera, save_camera
+from dsops.optics.classes import CLASSES, GENERIC_WIDTH_RANGE, CLASS_WIDTHS
 from dsops.synth import background as bgmod
 from dsops.synth.drones import model_for
 from dsops.synth.render import Pose, composite, finish, project

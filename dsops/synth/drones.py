@@ -22,7 +22,7 @@ from functools import cached_property, lru_cache
 
 import numpy as np
 
-from dsops.deploy.classes import CLASS_WIDTHS, GENERIC_WIDTH_RANGE
+from dsops.optics.classes import CLASS_WIDTHS, GENERIC_WIDTH_RANGE
 
 
 @dataclass(frozen=True)

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from dsops.deploy.camera import Camera
+from dsops.optics.camera import Camera
 from dsops.synth.drones import DroneModel, rotation
 
 SUPERSAMPLE = 4

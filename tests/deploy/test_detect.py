@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from dsops.deploy.camera import PROFILES
+from dsops.optics.camera import PROFILES
 from dsops.deploy.detect import DetectConfig, RecordWriter, detect_stream, open_source, read_records
 from dsops.deploy.metrics import mean_relative_error
 from dsops.deploy.runtime import Backend

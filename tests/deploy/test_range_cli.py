@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from dsops.cli import main
-from dsops.deploy.camera import PROFILES, get_camera, save_camera
+from dsops.optics.camera import PROFILES, get_camera, save_camera
 
 
 def test_calibrate_from_csv_widths_and_from_synth_images(tmp_path, capsys):

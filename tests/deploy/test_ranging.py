@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from dsops.core.errors import DataError
-from dsops.deploy.camera import PROFILES, get_camera, save_camera
+from dsops.optics.camera import PROFILES, get_camera, save_camera
 from dsops.deploy.ranging import Measurement, Ranger, calibrate
 from dsops.synth import Pose
 from dsops.synth.drones import fixed_model

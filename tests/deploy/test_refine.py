@@ -95,7 +95,7 @@ def test_refine_off_or_unmatched_keeps_the_detections():
 
 
 def test_detect_stream_with_refine_ranges_a_far_target_better():
-    from dsops.deploy.camera import PROFILES
+    from dsops.optics.camera import PROFILES
     from dsops.deploy.detect import DetectConfig, Frame, detect_stream
     from dsops.deploy.metrics import mean_relative_error
 
@@ -115,7 +115,7 @@ def test_detect_stream_with_refine_ranges_a_far_target_better():
 
 
 def test_tracked_target_lost_by_the_full_frame_is_found_on_its_predicted_crop():
-    from dsops.deploy.camera import PROFILES
+    from dsops.optics.camera import PROFILES
     from dsops.deploy.detect import DetectConfig, Frame, detect_stream
     from dsops.deploy.tracker import TrackerConfig
 

@@ -95,7 +95,7 @@ def test_card_command_writes_markdown_with_hf_header_and_plots(data, tmp_path, c
                     "## Box and image sizes", "## Duplicates and leakage audit", "## Validation summary",
                     "## Known limitations"):
         assert section in text
-    assert "| drone1 |" in text and "0.62" in text and "0.15" in text   # widths from dsops.deploy.classes
+    assert "| drone1 |" in text and "0.62" in text and "0.15" in text   # widths from dsops.optics.classes
     assert "0 cross-split duplicate pairs" in text and "- tiny" in text
     assert (tmp_path / "cards" / "cli.box_sizes.png").read_bytes()[:4] == b"\x89PNG"
     # same inputs, same card and plot bytes

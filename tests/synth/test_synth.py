@@ -137,7 +137,7 @@ def test_axial_sequence_flies_along_the_optical_axis(tmp_path):
     assert names == [f"clip{c}_{f:06d}.jpg" for c in (11, 12) for f in range(3)]
     truth = read_truth(tmp_path)
     assert [r["clip"] for r in truth["images"]] == ["clip11"] * 3 + ["clip12"] * 3
-    from dsops.deploy.camera import get_camera
+    from dsops.optics.camera import get_camera
     assert get_camera(tmp_path / "camera.yaml") == cam
 
 
