@@ -7,7 +7,7 @@ NAME = "validate"
 HELP = "check annotation sources (or a manifest against its files) and report every problem with a stable code"
 DESCRIPTION = """\
 Check every image and annotation without writing a manifest; each problem gets a stable code, severity, file,
-line or element, message and fix (codes: dsops/ingest/codes.py). Exit status 1 when there is any error.
+line or element, message and fix (codes: dsops/core/codes.py). Exit status 1 when there is any error.
 
 examples:
   dsops validate data/normalized-labels --images data/images --classes data/drone.names
@@ -26,7 +26,7 @@ def add_arguments(p) -> None:
 
 def run(args) -> int:
     if args.codes:
-        from dsops.ingest.codes import CODES
+        from dsops.core.codes import CODES
 
         emit(args, {k: {"severity": c.severity.value, "meaning": c.meaning, "fix": c.fix} for k, c in CODES.items()},
              "\n".join(f"{c.severity.value:<8} {k:<26} {c.meaning}" for k, c in CODES.items()))

@@ -13,7 +13,7 @@ class Severity(str, enum.Enum):
 
 @dataclass(frozen=True)
 class Finding:
-    code: str                 # stable, e.g. "box-outside-image"; documented in dsops/ingest/codes.py
+    code: str                 # stable, e.g. "box-outside-image"; documented in dsops/core/codes.py
     severity: Severity
     file: str                 # path relative to the source root where possible
     message: str

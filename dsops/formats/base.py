@@ -2,7 +2,7 @@
 
 Readers parse annotation files only; ingest checks the images, converts raw boxes to core Boxes, applies the class
 map and decides what is quarantined. A reader never raises on a single bad file: it files a finding (the policy in
-``dsops.ingest.codes`` gives it a severity) and goes on.
+``dsops.core.codes`` gives it a severity and a fix) and goes on.
 """
 from __future__ import annotations
 
@@ -71,7 +71,8 @@ class Layout:
 
 
 Report = Callable[..., None]
-"""``report(code, file, message, *, line=None, element=None, image=None, fix=None)``: file a finding."""
+"""``report(code, file, message, *, line=None, element=None, image=None, fix=None)``: file a finding (ingest hands
+readers a dsops.core.codes.Reporter)."""
 
 
 def is_image_name(name: str) -> bool:

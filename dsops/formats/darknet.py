@@ -11,6 +11,7 @@ import os
 from pathlib import Path, PurePosixPath, PureWindowsPath
 from typing import Iterator
 
+from dsops.core.codes import Reporter
 from dsops.core.errors import DataError
 from dsops.core.findings import Finding
 from dsops.formats import yolo
@@ -94,17 +95,9 @@ def resolve_list(path: Path, root: Path, report: Report, *, rel_to: Path | None 
 
 def read_list(path: str | os.PathLike, root: str | os.PathLike) -> tuple[list[Path], list[Finding]]:
     """The images a darknet list file names, resolved under ``root`` (in list order), and the findings."""
-    from dsops.ingest.codes import CODES
-
-    findings: list[Finding] = []
-
-    def report(code, file, message, *, line=None, element=None, image=None, fix=None):
-        c = CODES[code]
-        findings.append(Finding(code, c.severity, file, message, c.fix if fix is None else fix, line, element,
-                                image))
-
+    report = Reporter()
     resolved = resolve_list(Path(path), Path(root), report)
-    return [p for _, _, p in resolved if p is not None], findings
+    return [p for _, _, p in resolved if p is not None], report.findings
 
 
 def _label_for(img: Path, layout: Layout) -> Path:

@@ -13,14 +13,15 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from dsops.core.errors import UsageError
-from dsops.core.findings import Finding, Severity
+from dsops.core import codes
+from dsops.core.codes import Reporter, finding
 from dsops.core.io import sha256_file, sha256_json
 from dsops.core.manifest import Manifest
 from dsops.core.types import SPLITS, SUBSETS, Box, Sample, Source
 from dsops import formats
 from dsops.formats.base import Entry, Layout, RawBox, dangling, dangling_message, inside, list_images
 from dsops.formats.ultralytics import yaml_file as ultralytics_yaml
-from dsops.ingest import codes, images
+from dsops.ingest import images
 from dsops.ingest.classmap import DROP, ClassMap
 from dsops.ingest.report import DroppedBox, Quarantined, Report
 
@@ -171,21 +172,6 @@ def expand_split_folders(spec: SourceSpec) -> list[SourceSpec]:
     return out
 
 
-class _Collector:
-    """The report function handed to readers; findings carry the severity and fix of their code."""
-
-    def __init__(self, source: str, sink: list):
-        self.source, self.sink = source, sink
-        self.errors: dict[str, set[str]] = {}   # image -> error codes filed against it: these quarantine it
-
-    def __call__(self, code: str, file: str, message: str, *, line=None, element=None, image=None, fix=None):
-        c = codes.CODES[code]
-        self.sink.append((self.source, Finding(code, c.severity, file, message, fix if fix is not None else c.fix,
-                                               line, element, image)))
-        if image is not None and c.severity == Severity.ERROR:
-            self.errors.setdefault(image, set()).add(code)
-
-
 def ingest(specs: list[SourceSpec], *, name: str, class_map: ClassMap | None = None, decode: bool = True,
            progress: bool = True, **options) -> tuple[Manifest, Report]:
     """Read every source, check everything, return the manifest of accepted images and the balanced report."""
@@ -199,7 +185,7 @@ def run(config: IngestConfig, *, progress: bool = True) -> tuple[Manifest, Repor
         raise UsageError("no sources to ingest", fix="give at least one annotation folder or file")
     report = Report(config.name, config.to_dict())
     sources: list[Source] = []
-    per_source: list[tuple[Source, Layout, list[Entry], list[str] | None, _Collector]] = []
+    per_source: list[tuple[Source, Layout, list[Entry], list[str] | None, Reporter]] = []
     taken: set[str] = set()
     expanded = [expand_split_folders(given) for given in config.sources]
     # no name given: the first source's; a folder of split folders names the dataset itself (not "NAME-train")
@@ -210,7 +196,7 @@ def run(config: IngestConfig, *, progress: bool = True) -> tuple[Manifest, Repor
         src_name = _source_name(spec, layout, taken)
         taken.add(src_name)
         mod = formats.get(fmt)
-        report_fn = _Collector(src_name, report.findings)
+        report_fn = Reporter(lambda f, src=src_name: report.findings.append((src, f)))
         declared = mod.classes(layout) if hasattr(mod, "classes") else None
         entries = _claim_once(list(mod.read(layout, report_fn)), source_name=src_name, rep=report_fn,
                               report=report)
@@ -373,7 +359,7 @@ def _claim_once(entries: list[Entry], *, source_name: str, rep, report: Report) 
 
 
 def _build(entry: Entry, info: images.ImageInfo, source: Source, config: IngestConfig, classes: list[str],
-           rep: _Collector, report: Report) -> Sample | None:
+           rep: Reporter, report: Report) -> Sample | None:
     image, ann = entry.image, entry.annotation
     file = ann or image
     report.images_seen += 1
@@ -479,8 +465,7 @@ def _flag_duplicates(samples: list[Sample], report: Report) -> None:
             orig = first[s.sha256]
             samples[i] = s.replace(tags=list(s.tags) + [f"duplicate-of:{orig.key}"])
             report.duplicate_images += 1
-            c = codes.CODES["image-duplicate"]
-            report.findings.append((s.source, Finding("image-duplicate", c.severity, s.image,
-                                                      f"same bytes as {orig.key}", c.fix, image=s.image)))
+            report.findings.append((s.source, finding("image-duplicate", s.image, f"same bytes as {orig.key}",
+                                                      image=s.image)))
         else:
             first[s.sha256] = s

@@ -6,9 +6,9 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-from dsops.core.findings import Finding
+from dsops.core.codes import Reporter
 from dsops.core.manifest import Manifest
-from dsops.ingest import codes, images
+from dsops.ingest import images
 from dsops.ingest.report import DroppedBox, Quarantined, Report
 
 
@@ -47,13 +47,10 @@ def validate_manifest(manifest: Manifest, *, decode: bool = True, progress: bool
                           leave=False))
 
     for s, info in zip(manifest.samples, infos):
-        found: list[Finding] = []
+        reporter = Reporter(lambda f, src=s.source: report.findings.append((src, f)))
 
-        def rep(code, message, **kw):
-            c = codes.CODES[code]
-            f = Finding(code, c.severity, kw.pop("file", s.image), message, c.fix, image=s.image, **kw)
-            found.append(f)
-            report.findings.append((s.source, f))
+        def rep(code, message, *, file=None, element=None, s=s, reporter=reporter):
+            reporter(code, file or s.image, message, element=element, image=s.image)
 
         report.images_seen += 1
         if info is None:
@@ -84,7 +81,7 @@ def validate_manifest(manifest: Manifest, *, decode: bool = True, progress: bool
                 reasons.append("box-duplicate")
             else:
                 reasons.append(None)
-        errors = sorted({f.code for f in found if f.severity == codes.E})
+        errors = sorted(reporter.errors.get(s.image, ()))
         if errors:
             report.quarantined.append(Quarantined(s.source, s.image, errors, s.annotation))
         else:

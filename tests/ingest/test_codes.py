@@ -1,6 +1,6 @@
 """Every validation code, provoked by a crafted bad file: right code, severity, place, and what happens to the image.
 
-The last test checks that every code in dsops/ingest/codes.py is exercised here."""
+The last test checks that every code in dsops/core/codes.py is exercised here."""
 import io
 import json
 import os

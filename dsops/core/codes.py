@@ -1,4 +1,5 @@
-"""Every validation code dsops files, in one place: severity, what it means, and the default fix.
+"""Every validation code dsops files, in one place: severity, what it means, and the default fix; and the one way
+a finding is filed (``Reporter``, ``finding``), so every reader (formats, ingest, validate) reports through it.
 
 Codes are stable (tests, reports and users' scripts key on them). An ERROR quarantines the image it names (all
 its boxes are dropped with the code as the reason); a WARNING keeps the image (possibly repaired, e.g. a clipped
@@ -7,8 +8,9 @@ box); INFO is counted and changes nothing.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Callable
 
-from dsops.core.findings import Severity
+from dsops.core.findings import Finding, Severity
 
 E, W, I = Severity.ERROR, Severity.WARNING, Severity.INFO
 
@@ -103,3 +105,33 @@ CODES: dict[str, Code] = {
 
 def severity(code: str) -> Severity:
     return CODES[code].severity
+
+
+def finding(code: str, file: str, message: str, *, fix: str | None = None, line: int | None = None,
+            element: str | None = None, image: str | None = None) -> Finding:
+    """The Finding of ``code``: its severity and (unless ``fix`` is given) its default fix come from CODES."""
+    try:
+        c = CODES[code]
+    except KeyError:
+        raise KeyError(f"unknown finding code {code!r}: add it to CODES in dsops/core/codes.py") from None
+    return Finding(code, c.severity, file, message, c.fix if fix is None else fix, line, element, image)
+
+
+class Reporter:
+    """What a reader is handed to report problems: ``reporter(code, file, message, line=, element=, image=, fix=)``.
+
+    Each finding goes to ``emit`` (default: ``self.findings``); ``errors`` maps every image an ERROR finding names to
+    its codes, which is what quarantines the image."""
+
+    def __init__(self, emit: Callable[[Finding], None] | None = None):
+        self.findings: list[Finding] = []
+        self.emit = emit if emit is not None else self.findings.append
+        self.errors: dict[str, set[str]] = {}
+
+    def __call__(self, code: str, file: str, message: str, *, line: int | None = None, element: str | None = None,
+                 image: str | None = None, fix: str | None = None) -> Finding:
+        f = finding(code, file, message, fix=fix, line=line, element=element, image=image)
+        self.emit(f)
+        if image is not None and f.severity == Severity.ERROR:
+            self.errors.setdefault(image, set()).add(code)
+        return f
