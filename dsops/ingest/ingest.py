@@ -14,6 +14,7 @@ from pathlib import Path
 
 from dsops.core.errors import UsageError
 from dsops.core import codes
+from dsops.core.boxrules import check_box
 from dsops.core.codes import Reporter, finding
 from dsops.core.io import sha256_file, sha256_json
 from dsops.core.manifest import Manifest
@@ -425,32 +426,17 @@ def _box(rb: RawBox, i: int, W, H, config: IngestConfig, classes: list[str], kep
         return "class-unknown", None, False
     if W is None:  # the image failed its checks (an error is filed); the box goes with the image
         return None, None, False
-    x1, y1, x2, y2 = (rb.x1 * W, rb.y1 * H, rb.x2 * W, rb.y2 * H) if rb.normalized else (rb.x1, rb.y1, rb.x2, rb.y2)
+    xyxy = (rb.x1 * W, rb.y1 * H, rb.x2 * W, rb.y2 * H) if rb.normalized else (rb.x1, rb.y1, rb.x2, rb.y2)
     where = dict(line=rb.line, element=rb.element, image=image)
-    if x2 <= x1 or y2 <= y1:
-        rep("box-degenerate", file, f"box {i} has width {x2 - x1:g} and height {y2 - y1:g} px", **where)
-        return "box-degenerate", None, False
-    tol_x = max(config.hair_px, config.hair_fraction * W)
-    tol_y = max(config.hair_px, config.hair_fraction * H)
-    out_x = max(0.0, -x1, x2 - W)
-    out_y = max(0.0, -y1, y2 - H)
-    clipped = False
-    if out_x > 0 or out_y > 0:
-        if out_x > tol_x or out_y > tol_y:
-            pixels = rb.normalized and max(abs(rb.x1), abs(rb.y1), abs(rb.x2), abs(rb.y2)) > 2
-            rep("box-outside-image", file, f"box {i} ({x1:.1f}, {y1:.1f}, {x2:.1f}, {y2:.1f}) lies outside the "
-                f"{W}x{H} image by {max(out_x, out_y):.1f} px (tolerance {tol_x:.1f}x{tol_y:.1f} px)", **where,
-                fix=PIXELS_FIX if pixels else None)
-            return "box-outside-image", None, False
-        x1, y1, x2, y2 = max(x1, 0.0), max(y1, 0.0), min(x2, float(W)), min(y2, float(H))
-        rep("box-clipped", file, f"box {i} stuck out of the {W}x{H} image by {max(out_x, out_y):.3g} px; clipped",
-            **where)
-        clipped = True
-    box = Box(classes.index(label), x1, y1, x2, y2, rb.difficult, rb.truncated)
-    if any(k.cls == box.cls and k.xyxy == box.xyxy for k in kept):
-        rep("box-duplicate", file, f"box {i} repeats an earlier box of class {label!r}; the copy is dropped", **where)
-        return "box-duplicate", None, False
-    return None, box, clipped
+    check = check_box(i, classes.index(label), xyxy, W, H, tol_x=max(config.hair_px, config.hair_fraction * W),
+                      tol_y=max(config.hair_px, config.hair_fraction * H), kept=kept, label=label)
+    for code, message in check.findings:
+        pixels = code == "box-outside-image" and rb.normalized and \
+            max(abs(rb.x1), abs(rb.y1), abs(rb.x2), abs(rb.y2)) > 2
+        rep(code, file, message, **where, fix=PIXELS_FIX if pixels else None)
+    if check.drop is not None:
+        return check.drop, None, False
+    return None, Box(classes.index(label), *check.xyxy, rb.difficult, rb.truncated), check.clipped
 
 
 PIXELS_FIX = ("YOLO values are fractions of the image size, but these look like pixels: divide cx and w by the "

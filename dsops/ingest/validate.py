@@ -6,6 +6,7 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
+from dsops.core.boxrules import check_box
 from dsops.core.codes import Reporter
 from dsops.core.manifest import Manifest
 from dsops.ingest import images
@@ -70,17 +71,12 @@ def validate_manifest(manifest: Manifest, *, decode: bool = True, progress: bool
                 rep("class-id-out-of-range", f"box {i} has class {b.cls}; the manifest has "
                     f"{len(manifest.classes)} classes", **where)
                 reasons.append("class-id-out-of-range")
-            elif b.x2 <= b.x1 or b.y2 <= b.y1:
-                rep("box-degenerate", f"box {i} has width {b.width:g} and height {b.height:g}", **where)
-                reasons.append("box-degenerate")
-            elif b.x1 < 0 or b.y1 < 0 or b.x2 > s.width or b.y2 > s.height:
-                rep("box-outside-image", f"box {i} {b.xyxy} is not inside the {s.width}x{s.height} image", **where)
-                reasons.append("box-outside-image")
-            elif any(k.cls == b.cls and k.xyxy == b.xyxy for k in s.boxes[:i]):
-                rep("box-duplicate", f"box {i} repeats an earlier box", **where)
-                reasons.append("box-duplicate")
-            else:
-                reasons.append(None)
+                continue
+            # ingest's rules with no tolerance: a manifest's boxes were clipped when it was made
+            check = check_box(i, b.cls, b.xyxy, s.width, s.height, kept=s.boxes[:i], label=manifest.classes[b.cls])
+            for code, message in check.findings:
+                rep(code, message, **where)
+            reasons.append(check.drop)
         errors = sorted(reporter.errors.get(s.image, ()))
         if errors:
             report.quarantined.append(Quarantined(s.source, s.image, errors, s.annotation))

@@ -34,7 +34,8 @@ def _bindings() -> dict:
     return {"augment": [], "curate": [(("threshold", "verify", "min_inliers"), DedupeConfig)],
             "evaluate": [(("split", "subset", "imgsz", "conf", "iou", "batch", "precision"), evaluate_weights)],
             "export": [(None, ExportConfig)], "ingest": [(("decode", "follow_links"), IngestConfig), (("decode",), ingest)],
-            "split": [(None, SplitConfig)], "synth": [(None, SynthConfig)], "tags": [(("drop_excluded",), apply_tags)],
+            "split": [(None, SplitConfig)], "synth": [(None, SynthConfig)],
+            "tags": [(("drop_excluded",), apply_tags)],
             "train": [(None, TrainConfig)], "validate": [(("decode",), validate_manifest)]}
 
 
