@@ -13,14 +13,16 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from dsops.core.errors import UsageError
-from dsops.core.findings import Finding, Severity
+from dsops.core import codes
+from dsops.core.boxrules import check_box
+from dsops.core.codes import Reporter, finding
 from dsops.core.io import sha256_file, sha256_json
 from dsops.core.manifest import Manifest
 from dsops.core.types import SPLITS, SUBSETS, Box, Sample, Source
 from dsops import formats
 from dsops.formats.base import Entry, Layout, RawBox, dangling, dangling_message, inside, list_images
 from dsops.formats.ultralytics import yaml_file as ultralytics_yaml
-from dsops.ingest import codes, images
+from dsops.ingest import images
 from dsops.ingest.classmap import DROP, ClassMap
 from dsops.ingest.report import DroppedBox, Quarantined, Report
 
@@ -171,21 +173,6 @@ def expand_split_folders(spec: SourceSpec) -> list[SourceSpec]:
     return out
 
 
-class _Collector:
-    """The report function handed to readers; findings carry the severity and fix of their code."""
-
-    def __init__(self, source: str, sink: list):
-        self.source, self.sink = source, sink
-        self.errors: dict[str, set[str]] = {}   # image -> error codes filed against it: these quarantine it
-
-    def __call__(self, code: str, file: str, message: str, *, line=None, element=None, image=None, fix=None):
-        c = codes.CODES[code]
-        self.sink.append((self.source, Finding(code, c.severity, file, message, fix if fix is not None else c.fix,
-                                               line, element, image)))
-        if image is not None and c.severity == Severity.ERROR:
-            self.errors.setdefault(image, set()).add(code)
-
-
 def ingest(specs: list[SourceSpec], *, name: str, class_map: ClassMap | None = None, decode: bool = True,
            progress: bool = True, **options) -> tuple[Manifest, Report]:
     """Read every source, check everything, return the manifest of accepted images and the balanced report."""
@@ -199,7 +186,7 @@ def run(config: IngestConfig, *, progress: bool = True) -> tuple[Manifest, Repor
         raise UsageError("no sources to ingest", fix="give at least one annotation folder or file")
     report = Report(config.name, config.to_dict())
     sources: list[Source] = []
-    per_source: list[tuple[Source, Layout, list[Entry], list[str] | None, _Collector]] = []
+    per_source: list[tuple[Source, Layout, list[Entry], list[str] | None, Reporter]] = []
     taken: set[str] = set()
     expanded = [expand_split_folders(given) for given in config.sources]
     # no name given: the first source's; a folder of split folders names the dataset itself (not "NAME-train")
@@ -210,7 +197,7 @@ def run(config: IngestConfig, *, progress: bool = True) -> tuple[Manifest, Repor
         src_name = _source_name(spec, layout, taken)
         taken.add(src_name)
         mod = formats.get(fmt)
-        report_fn = _Collector(src_name, report.findings)
+        report_fn = Reporter(lambda f, src=src_name: report.findings.append((src, f)))
         declared = mod.classes(layout) if hasattr(mod, "classes") else None
         entries = _claim_once(list(mod.read(layout, report_fn)), source_name=src_name, rep=report_fn,
                               report=report)
@@ -373,7 +360,7 @@ def _claim_once(entries: list[Entry], *, source_name: str, rep, report: Report) 
 
 
 def _build(entry: Entry, info: images.ImageInfo, source: Source, config: IngestConfig, classes: list[str],
-           rep: _Collector, report: Report) -> Sample | None:
+           rep: Reporter, report: Report) -> Sample | None:
     image, ann = entry.image, entry.annotation
     file = ann or image
     report.images_seen += 1
@@ -439,32 +426,17 @@ def _box(rb: RawBox, i: int, W, H, config: IngestConfig, classes: list[str], kep
         return "class-unknown", None, False
     if W is None:  # the image failed its checks (an error is filed); the box goes with the image
         return None, None, False
-    x1, y1, x2, y2 = (rb.x1 * W, rb.y1 * H, rb.x2 * W, rb.y2 * H) if rb.normalized else (rb.x1, rb.y1, rb.x2, rb.y2)
+    xyxy = (rb.x1 * W, rb.y1 * H, rb.x2 * W, rb.y2 * H) if rb.normalized else (rb.x1, rb.y1, rb.x2, rb.y2)
     where = dict(line=rb.line, element=rb.element, image=image)
-    if x2 <= x1 or y2 <= y1:
-        rep("box-degenerate", file, f"box {i} has width {x2 - x1:g} and height {y2 - y1:g} px", **where)
-        return "box-degenerate", None, False
-    tol_x = max(config.hair_px, config.hair_fraction * W)
-    tol_y = max(config.hair_px, config.hair_fraction * H)
-    out_x = max(0.0, -x1, x2 - W)
-    out_y = max(0.0, -y1, y2 - H)
-    clipped = False
-    if out_x > 0 or out_y > 0:
-        if out_x > tol_x or out_y > tol_y:
-            pixels = rb.normalized and max(abs(rb.x1), abs(rb.y1), abs(rb.x2), abs(rb.y2)) > 2
-            rep("box-outside-image", file, f"box {i} ({x1:.1f}, {y1:.1f}, {x2:.1f}, {y2:.1f}) lies outside the "
-                f"{W}x{H} image by {max(out_x, out_y):.1f} px (tolerance {tol_x:.1f}x{tol_y:.1f} px)", **where,
-                fix=PIXELS_FIX if pixels else None)
-            return "box-outside-image", None, False
-        x1, y1, x2, y2 = max(x1, 0.0), max(y1, 0.0), min(x2, float(W)), min(y2, float(H))
-        rep("box-clipped", file, f"box {i} stuck out of the {W}x{H} image by {max(out_x, out_y):.3g} px; clipped",
-            **where)
-        clipped = True
-    box = Box(classes.index(label), x1, y1, x2, y2, rb.difficult, rb.truncated)
-    if any(k.cls == box.cls and k.xyxy == box.xyxy for k in kept):
-        rep("box-duplicate", file, f"box {i} repeats an earlier box of class {label!r}; the copy is dropped", **where)
-        return "box-duplicate", None, False
-    return None, box, clipped
+    check = check_box(i, classes.index(label), xyxy, W, H, tol_x=max(config.hair_px, config.hair_fraction * W),
+                      tol_y=max(config.hair_px, config.hair_fraction * H), kept=kept, label=label)
+    for code, message in check.findings:
+        pixels = code == "box-outside-image" and rb.normalized and \
+            max(abs(rb.x1), abs(rb.y1), abs(rb.x2), abs(rb.y2)) > 2
+        rep(code, file, message, **where, fix=PIXELS_FIX if pixels else None)
+    if check.drop is not None:
+        return check.drop, None, False
+    return None, Box(classes.index(label), *check.xyxy, rb.difficult, rb.truncated), check.clipped
 
 
 PIXELS_FIX = ("YOLO values are fractions of the image size, but these look like pixels: divide cx and w by the "
@@ -479,8 +451,7 @@ def _flag_duplicates(samples: list[Sample], report: Report) -> None:
             orig = first[s.sha256]
             samples[i] = s.replace(tags=list(s.tags) + [f"duplicate-of:{orig.key}"])
             report.duplicate_images += 1
-            c = codes.CODES["image-duplicate"]
-            report.findings.append((s.source, Finding("image-duplicate", c.severity, s.image,
-                                                      f"same bytes as {orig.key}", c.fix, image=s.image)))
+            report.findings.append((s.source, finding("image-duplicate", s.image, f"same bytes as {orig.key}",
+                                                      image=s.image)))
         else:
             first[s.sha256] = s

@@ -6,9 +6,10 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-from dsops.core.findings import Finding
+from dsops.core.boxrules import check_box
+from dsops.core.codes import Reporter
 from dsops.core.manifest import Manifest
-from dsops.ingest import codes, images
+from dsops.ingest import images
 from dsops.ingest.report import DroppedBox, Quarantined, Report
 
 
@@ -47,13 +48,10 @@ def validate_manifest(manifest: Manifest, *, decode: bool = True, progress: bool
                           leave=False))
 
     for s, info in zip(manifest.samples, infos):
-        found: list[Finding] = []
+        reporter = Reporter(lambda f, src=s.source: report.findings.append((src, f)))
 
-        def rep(code, message, **kw):
-            c = codes.CODES[code]
-            f = Finding(code, c.severity, kw.pop("file", s.image), message, c.fix, image=s.image, **kw)
-            found.append(f)
-            report.findings.append((s.source, f))
+        def rep(code, message, *, file=None, element=None, s=s, reporter=reporter):
+            reporter(code, file or s.image, message, element=element, image=s.image)
 
         report.images_seen += 1
         if info is None:
@@ -73,18 +71,13 @@ def validate_manifest(manifest: Manifest, *, decode: bool = True, progress: bool
                 rep("class-id-out-of-range", f"box {i} has class {b.cls}; the manifest has "
                     f"{len(manifest.classes)} classes", **where)
                 reasons.append("class-id-out-of-range")
-            elif b.x2 <= b.x1 or b.y2 <= b.y1:
-                rep("box-degenerate", f"box {i} has width {b.width:g} and height {b.height:g}", **where)
-                reasons.append("box-degenerate")
-            elif b.x1 < 0 or b.y1 < 0 or b.x2 > s.width or b.y2 > s.height:
-                rep("box-outside-image", f"box {i} {b.xyxy} is not inside the {s.width}x{s.height} image", **where)
-                reasons.append("box-outside-image")
-            elif any(k.cls == b.cls and k.xyxy == b.xyxy for k in s.boxes[:i]):
-                rep("box-duplicate", f"box {i} repeats an earlier box", **where)
-                reasons.append("box-duplicate")
-            else:
-                reasons.append(None)
-        errors = sorted({f.code for f in found if f.severity == codes.E})
+                continue
+            # ingest's rules with no tolerance: a manifest's boxes were clipped when it was made
+            check = check_box(i, b.cls, b.xyxy, s.width, s.height, kept=s.boxes[:i], label=manifest.classes[b.cls])
+            for code, message in check.findings:
+                rep(code, message, **where)
+            reasons.append(check.drop)
+        errors = sorted(reporter.errors.get(s.image, ()))
         if errors:
             report.quarantined.append(Quarantined(s.source, s.image, errors, s.annotation))
         else:

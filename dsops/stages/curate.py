@@ -14,8 +14,6 @@ INPUTS = ("manifest",)
 OPTIONAL_INPUTS = ("split_report",)   # a split stage's report: the card shows its counts and leakage audit
 OUTPUTS = {"report": "dedupe.json", "validation": "validation.json", "card": "card"}
 PARAMS_SCHEMA = "stage-curate"
-CODE = ("dsops.curate.dedupe", "dsops.curate.phash", "dsops.curate.search", "dsops.curate.verify",
-        "dsops.curate.cards", "dsops.split", "dsops.ingest", "dsops.core", "cv2", "matplotlib")
 DESCRIPTION = "validate + dedupe (exact, near, label conflicts) + data card (CARD/NAME.md and plots)"
 
 
@@ -26,6 +24,7 @@ def run(params: dict, inputs: dict[str, Path], outputs: dict[str, Path], *, cont
     from dsops.core.io import atomic_write_json
     from dsops.core.manifest import Manifest
     from dsops.curate import dedupe
+    from dsops.similarity import duplicates
     from dsops.curate.cards import write_card
     from dsops.ingest.validate import validate_manifest
     from dsops.stages.split import cache_path
@@ -37,10 +36,9 @@ def run(params: dict, inputs: dict[str, Path], outputs: dict[str, Path], *, cont
         raise DataError(f"validation found {validation.errors} errors (max_errors {max_errors}):\n"
                         + validation.summary(), file=str(inputs["manifest"]),
                         fix=f"see `dsops validate {inputs['manifest']}`; fix the data, or raise max_errors")
-    cfg = dedupe.DedupeConfig(threshold=params.get("threshold", 10), verify=params.get("verify", True),
-                              min_inliers=params.get("min_inliers", 30))
+    cfg = duplicates.DedupeConfig(**{k: params[k] for k in ("threshold", "verify", "min_inliers") if k in params})
     t0 = time.perf_counter()
-    res = dedupe.find_duplicates(manifest, cfg, cache=cache_path(params, context), progress=context.progress)
+    res = duplicates.find_duplicates(manifest, cfg, cache=cache_path(params, context), progress=context.progress)
     report = dedupe.dedupe_report(manifest, res, cfg, time.perf_counter() - t0)
     limit = params.get("max_label_conflicts")
     if limit is not None and len(res.conflicts) > limit:
