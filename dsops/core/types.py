@@ -24,6 +24,13 @@ class Box:
     y2: float
     difficult: bool = False
     truncated: bool = False
+    # Where the box came from, set on re-ingest of pre-labelled files (dsops.prelabel.review): "human" (drawn by
+    # a person), "model" (written by `dsops prelabel`, unchanged; ``reviewed`` when a person saved or verified its
+    # file, i.e. accepted it) or "model-edited" (a model box a person moved, resized or relabelled). ``score``:
+    # the model's confidence for model boxes. None / unset for data that never went through pre-labelling.
+    source: str | None = None
+    score: float | None = None
+    reviewed: bool = False
 
     @property
     def width(self) -> float:
@@ -58,13 +65,20 @@ class Box:
             d["difficult"] = True
         if self.truncated:
             d["truncated"] = True
+        if self.source is not None:
+            d["source"] = self.source
+        if self.score is not None:
+            d["score"] = round(float(self.score), 5)
+        if self.reviewed:
+            d["reviewed"] = True
         return d
 
     @classmethod
     def from_dict(cls, d: dict) -> "Box":
         x1, y1, x2, y2 = d["xyxy"]
         return cls(int(d["cls"]), float(x1), float(y1), float(x2), float(y2),
-                   bool(d.get("difficult", False)), bool(d.get("truncated", False)))
+                   bool(d.get("difficult", False)), bool(d.get("truncated", False)), d.get("source"),
+                   None if d.get("score") is None else float(d["score"]), bool(d.get("reviewed", False)))
 
 
 def _num(v: float):

@@ -23,6 +23,7 @@ from dsops.formats.ultralytics import yaml_file as ultralytics_yaml
 from dsops.ingest import codes, images
 from dsops.ingest.classmap import DROP, ClassMap
 from dsops.ingest.report import DroppedBox, Quarantined, Report
+from dsops.prelabel import review
 
 
 @dataclass
@@ -246,12 +247,16 @@ def run(config: IngestConfig, *, progress: bool = True) -> tuple[Manifest, Repor
             if sample is not None:
                 samples.append(sample)
     _flag_duplicates(samples, report)
+    # files `dsops prelabel` wrote: each box's origin (human / model / model-edited) and the deleted ones
+    samples, report.review = review.apply(samples, {src.name: lay for src, lay, *_ in per_source}, classes,
+                                          config.class_map)
     if not config.name:
         config.name = report.name = default_name or sources[0].name
         report.config = config.to_dict()
     # a class map listing `classes` fixes the ids; otherwise classes no box uses are still kept (they have ids)
     manifest = Manifest(config.name, classes, sources, samples,
-                        {"ingest": {"config": config.to_dict(), "counts": report.counts()}})
+                        {"ingest": {"config": config.to_dict(), "counts": report.counts(),
+                                    **({"review": report.review["counts"]} if report.review else {})}})
     report.set_by_source(sources, samples)
     report.manifest_version = manifest.content_hash()
     report.elapsed_s = time.perf_counter() - t0

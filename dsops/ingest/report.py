@@ -58,6 +58,7 @@ class Report:
     manifest_version: str | None = None
     elapsed_s: float | None = None
     by_source: dict[str, dict] = field(default_factory=dict)  # per-source tallies (see set_by_source)
+    review: dict = field(default_factory=dict)  # pre-labelled files re-ingested (dsops.prelabel.review.apply)
 
     def set_by_source(self, sources, samples) -> None:
         """Per-source counts (one source per subset in the paper's setup), from the accepted samples and the
@@ -124,6 +125,8 @@ class Report:
             d["manifest_version"] = self.manifest_version
         if self.elapsed_s is not None:
             d["elapsed_s"] = round(self.elapsed_s, 3)
+        if self.review:
+            d["review"] = self.review
         return d
 
     def write(self, path) -> None:
@@ -138,6 +141,10 @@ class Report:
                  f"{c['boxes']['seen']} boxes seen = {c['boxes']['kept']} kept ({c['boxes']['clipped']} clipped) "
                  f"+ {c['boxes']['dropped']} dropped"
                  + ("" if self.balanced else "  [REPORT DOES NOT BALANCE: a dsops bug, please report it]")]
+        if self.review:
+            from dsops.prelabel.review import summary_line
+
+            lines.append("  " + summary_line(self.review["counts"]))
         for code, v in self.by_code().items():
             lines.append(f"  {v['severity']:<7} {code:<26} {v['count']}")
         shown = [f for _, f in self.findings if f.severity != Severity.INFO][:10]
