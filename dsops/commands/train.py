@@ -41,6 +41,8 @@ def add_arguments(p) -> None:
     p.add_argument("--close-mosaic", type=int, dest="close_mosaic")
     p.add_argument("--weights", help="initialise from this checkpoint's weights (fine-tuning; same model and classes)")
     p.add_argument("--cache", action="store_true", default=None, help="keep decoded images in RAM")
+    p.add_argument("--exclude-unreviewed", action="store_true", default=None, dest="exclude_unreviewed",
+                   help="leave out images pre-labelled by `dsops prelabel` that nobody reviewed")
     p.add_argument("--compile", action="store_true", default=None,
                    help="torch.compile the train step (~20%% faster on CPU after a compile of minutes)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars (one line per epoch)")
@@ -48,7 +50,8 @@ def add_arguments(p) -> None:
 
 
 OVERRIDES = ("model", "scale", "imgsz", "epochs", "batch", "lr0", "workers", "device", "threads", "precision", "augment", "seed",
-             "max_train_images", "subset", "close_mosaic", "cache", "compile", "weights")
+             "max_train_images", "subset", "close_mosaic", "cache", "compile", "weights",
+             "exclude_unreviewed")
 
 
 def run(args) -> int:

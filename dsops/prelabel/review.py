@@ -176,3 +176,9 @@ def summary_line(c: dict) -> str:
     if c["image_changed"]:
         line += f"; {c['image_changed']} images changed since pre-labelling (not matched)"
     return line
+
+
+def unreviewed(sample: Sample) -> bool:
+    """A pre-labelled image nobody has reviewed: its boxes are the model's guesses (train-config
+    ``exclude_unreviewed``)."""
+    return TAG_UNREVIEWED in sample.tags or any(b.source == "model" and not b.reviewed for b in sample.boxes)

@@ -24,6 +24,8 @@ class TrainConfig:
     mosaic: float = 1.0                # probability of a 4-image mosaic per training image
     close_mosaic: int = 10             # mosaic off for the last N epochs
     cache: bool = False                # keep decoded, resized images in RAM
+    exclude_unreviewed: bool = False   # leave out images whose pre-labels nobody reviewed (dsops prelabel): their
+                                       # untouched model boxes (and missed drones) would be trained on as truth
     # schedule
     epochs: int = 500
     batch: int = 16                    # global batch (split over DDP ranks)

@@ -119,6 +119,11 @@ class Trainer:
         if cfg.max_train_images:
             train = train[: cfg.max_train_images]
         self.val_samples = self.manifest.select(split=cfg.val_split, subset=cfg.subset)
+        if cfg.exclude_unreviewed:  # pre-labelled images nobody reviewed: neither trained on nor scored against
+            from dsops.prelabel.review import unreviewed
+
+            train = [s for s in train if not unreviewed(s)]
+            self.val_samples = [s for s in self.val_samples if not unreviewed(s)]
         if not train:
             raise DataError(f"manifest has no samples in split {cfg.train_split!r}"
                             + (f" of subset {cfg.subset!r}" if cfg.subset else ""), file=str(self.manifest_path),
