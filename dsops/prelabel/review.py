@@ -182,3 +182,25 @@ def unreviewed(sample: Sample) -> bool:
     """A pre-labelled image nobody has reviewed: its boxes are the model's guesses (train-config
     ``exclude_unreviewed``)."""
     return TAG_UNREVIEWED in sample.tags or any(b.source == "model" and not b.reviewed for b in sample.boxes)
+
+
+ORIGIN_COLUMNS = ("human", "model, accepted", "model, unreviewed", "model-edited", "no origin recorded")
+
+
+def origin_counts(samples) -> dict | None:
+    """Per split: box counts by origin and pre-labelled images reviewed / unreviewed (for the data card); None
+    when no sample went through pre-labelling."""
+    rows: dict = {}
+    any_origin = False
+    for s in samples:
+        r = rows.setdefault(s.split, {"boxes": dict.fromkeys(ORIGIN_COLUMNS, 0), "reviewed": 0, "unreviewed": 0})
+        r["reviewed"] += TAG_REVIEWED in s.tags
+        r["unreviewed"] += TAG_UNREVIEWED in s.tags
+        any_origin |= TAG_REVIEWED in s.tags or TAG_UNREVIEWED in s.tags
+        for b in s.boxes:
+            any_origin |= b.source is not None
+            key = {"human": "human", "model-edited": "model-edited", None: "no origin recorded"}.get(b.source)
+            if key is None:
+                key = "model, accepted" if b.reviewed else "model, unreviewed"
+            r["boxes"][key] += 1
+    return rows if any_origin else None

@@ -179,6 +179,14 @@ def test_round_trip_prelabel_edit_reingest(tmp_path, fmt):
     assert back.meta["ingest"]["review"] == c
     validate(r2.to_dict(), "validation-report")
     assert "1 unreviewed" in r2.summary() and "1 deleted" in r2.summary()
+    # the data card counts the boxes by origin
+    from dsops.curate.cards import render_card
+
+    card, _ = render_card(m2)
+    row = next(ln for ln in card.splitlines() if ln.startswith("| no split |"))
+    assert "## Box origin (pre-labelling)" in card
+    assert row == (f"| no split | {c['boxes_human'] + c['boxes_human_other']} | {c['boxes_accepted']} | "
+                   f"{c['boxes_model']} | {c['boxes_model_edited']} | 0 | 3 | 1 |")
 
 
 def test_a_second_run_adds_only_new_images_and_keeps_the_record(tmp_path):
