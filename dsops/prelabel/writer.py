@@ -90,10 +90,12 @@ def _yolo_classes(out_dir: Path, wanted: list[str]) -> tuple[list[str], bool]:
 def prelabel(images: str | os.PathLike, model: str | os.PathLike, fmt: str, out_dir: str | os.PathLike, *,
              conf: float = 0.25, iou: float = 0.7, max_det: int = 100, imgsz: int | None = None,
              class_map=None, sidecar_path: str | os.PathLike | None = None, backend=None,
-             progress: bool = False) -> dict:
+             progress: bool = False, voc_path_dir: str | os.PathLike | None = None) -> dict:
     """Write one LabelImg ``fmt`` file per unannotated image of ``images`` into ``out_dir``; returns a summary
     (written / skipped files, box counts, the sidecar path). ``class_map``: a dsops.ingest.ClassMap applied to the
-    model's class names (a dropped class writes no box). ``backend``: an already loaded detector (tests, loops)."""
+    model's class names (a dropped class writes no box). ``backend``: an already loaded detector (tests, loops).
+    ``voc_path_dir``: the folder VOC's ``<path>`` names for the image (default: where it is; a pipeline stage
+    writes in a staging folder and names the final one)."""
     from dsops.core.image import decode, read_bytes
     from dsops.deploy.runtime import load_backend
     from dsops.ingest.classmap import DROP
@@ -160,7 +162,7 @@ def prelabel(images: str | os.PathLike, model: str | os.PathLike, fmt: str, out_
                 rec["model_label"] = model_label
             records.append(rec)
         ann = out / (img_path.stem + FORMATS[fmt].SUFFIX)
-        payload = _file_bytes(fmt, img_path, W, H, boxes, classes)
+        payload = _file_bytes(fmt, img_path, W, H, boxes, classes, voc_path_dir)
         _write(ann, payload)
         doc["files"][_rel_or_abs(ann, side_dir)] = {
             "image": _rel_or_abs(img_path, side_dir), "image_sha256": sha256_bytes(data), "width": int(W),
@@ -176,13 +178,14 @@ def prelabel(images: str | os.PathLike, model: str | os.PathLike, fmt: str, out_
             "empty": n_empty, "conf": conf}
 
 
-def _file_bytes(fmt: str, image: Path, W: int, H: int, boxes: list[Box], classes: list[str]) -> bytes:
+def _file_bytes(fmt: str, image: Path, W: int, H: int, boxes: list[Box], classes: list[str],
+                voc_path_dir=None) -> bytes:
     if fmt == "voc":
         from dsops.formats.export import image_depth
 
+        shown = Path(os.path.abspath(voc_path_dir)) / image.name if voc_path_dir else Path(os.path.abspath(image))
         return voc.to_bytes(filename=image.name, width=W, height=H, depth=image_depth(image), boxes=boxes,
-                            classes=classes, folder=Path(os.path.abspath(image)).parent.name,
-                            path=os.path.abspath(image))
+                            classes=classes, folder=shown.parent.name, path=str(shown))
     if fmt == "yolo":
         return yolo.to_text(boxes, W, H, labelimg_ints=True).encode("utf-8")
     return createml.to_text([createml.item(image.name, boxes, classes)]).encode("utf-8")
