@@ -21,6 +21,9 @@ examples:
   dsops view data/manifest.jsonl --report data/report.json
   dsops view data/manifest.jsonl --predictions runs/adg-s --no-app --json
 Tag samples `exclude` / `relabel` in the App, then: dsops tags pull MANIFEST -o NEW_MANIFEST
+A manifest re-ingested after `dsops prelabel` opens on the saved view `prelabel-review`: the pre-labelled images
+nobody reviewed, least certain first (lowest model score; an image without a box first of all), each box with its
+source (human / model / model-edited) and the model's score as confidence.
 """
 
 
@@ -49,7 +52,7 @@ def read_findings(path: Path) -> list[dict]:
 def run(args) -> int:
     from dsops.core.manifest import Manifest
     from dsops.curate import fiftyone_db
-    from dsops.curate.fiftyone_view import add_predictions, build_dataset
+    from dsops.curate.fiftyone_view import REVIEW_VIEW, add_predictions, build_dataset, save_review_view
     from dsops.curate.predictions import read_predictions, predictions_path
 
     manifest = Manifest.read(args.manifest)
@@ -60,6 +63,7 @@ def run(args) -> int:
     built = build_dataset(manifest, name=args.dataset, findings=findings, db_dir=args.db_dir)
     evaluated = [add_predictions(built.dataset, preds, run_name=_run_name(p, predictions_path(p)), iou=args.iou,
                                  db_dir=args.db_dir) for p, preds in runs]
+    to_review = save_review_view(built.dataset)
     lines = [f"dataset {built.dataset!r}: {built.num_samples} samples (+{built.added} ~{built.updated} "
              f"-{built.removed} ={built.unchanged}) in {built.seconds:.1f} s; database {built.db['database_dir']} "
              f"(started in {built.db['start_seconds']:.1f} s)"]
@@ -73,7 +77,11 @@ def run(args) -> int:
         if not e.same_manifest:
             lines.append(f"  note: {e.pred_field} was predicted on another manifest version than "
                          f"{manifest.version}; ground truth may have changed since")
-    doc = {"dataset": built.to_dict(), "predictions": [e.to_dict() for e in evaluated], "app": None}
+    if to_review:
+        lines.append(f"  {to_review} pre-labelled images nobody reviewed, least certain first: saved view "
+                     f"{REVIEW_VIEW!r} (the App opens on it; boxes carry source and confidence)")
+    doc = {"dataset": built.to_dict(), "predictions": [e.to_dict() for e in evaluated], "app": None,
+           "review": {"view": REVIEW_VIEW if to_review else None, "unreviewed_images": to_review}}
     if args.no_app:
         emit(args, doc, "\n".join(lines))
         return 0
@@ -81,10 +89,11 @@ def run(args) -> int:
         print("\n".join(lines), flush=True)
     import fiftyone as fo
 
-    session = fo.launch_app(fo.load_dataset(built.dataset), port=args.port, address=args.address, remote=True,
-                            auto=False)
+    ds = fo.load_dataset(built.dataset)
+    session = fo.launch_app(ds, view=ds.load_saved_view(REVIEW_VIEW) if to_review else None, port=args.port,
+                            address=args.address, remote=True, auto=False)
     host = "localhost" if args.address in ("127.0.0.1", "localhost") else args.address
-    url = f"http://{host}:{args.port}/datasets/{quote(built.dataset)}"
+    url = f"http://{host}:{args.port}/datasets/{quote(built.dataset)}" + (f"?view={REVIEW_VIEW}" if to_review else "")
     doc["app"] = {"url": url, "port": args.port, "address": args.address}
     # the last line (or the JSON document) means "the App answers now"; scripts and tests wait for it
     emit(args, doc, f"App: {url}  (Ctrl+C to stop)")

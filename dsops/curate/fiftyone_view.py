@@ -31,10 +31,13 @@ from dsops.core.manifest import Manifest
 from dsops.core.types import Box, Sample
 from dsops.curate import fiftyone_db
 from dsops.curate.predictions import Predictions
+from dsops.prelabel.review import TAG_UNREVIEWED, certainty
 
 GT_FIELD = "ground_truth"
 ISSUE_PREFIX = "issue:"
 INFO_KEY = "dsops"  # dataset.info[INFO_KEY] = {"manifest": name, "manifest_version": ..., ...}
+PRELABEL_FIELD = "prelabel_certainty"   # lowest model-box score of a pre-labelled image (dsops.prelabel.review)
+REVIEW_VIEW = "prelabel-review"         # saved view: unreviewed pre-labelled images, least certain first
 
 
 @dataclass(frozen=True)
@@ -87,8 +90,19 @@ def ground_truth(sample: Sample, classes: list[str]):
     import fiftyone as fo
 
     return fo.Detections(detections=[
-        to_detection(b, classes, sample.width, sample.height, difficult=b.difficult, truncated=b.truncated)
+        to_detection(b, classes, sample.width, sample.height, difficult=b.difficult, truncated=b.truncated,
+                     **_origin(b))
         for b in sample.boxes])
+
+
+def _origin(b: Box) -> dict:
+    """Pre-labelled boxes (dsops prelabel, re-ingested) show their origin and the model's score as confidence."""
+    if b.source is None:
+        return {}
+    d = {"source": b.source, "reviewed": b.reviewed}
+    if b.score is not None:
+        d["confidence"] = b.score
+    return d
 
 
 def merge_tags(db_tags: Iterable[str], synced: Iterable[str], wanted: Iterable[str]) -> list[str]:
@@ -120,6 +134,10 @@ def build_dataset(manifest: Manifest, *, name: str | None = None, findings: Iter
     start = time.perf_counter()
     name = name or manifest.name
     ds = _open_or_create(name, manifest)
+    if any(certainty(s) is not None for s in manifest.samples) and not ds.has_sample_field(PRELABEL_FIELD):
+        import fiftyone as fo
+
+        ds.add_sample_field(PRELABEL_FIELD, fo.FloatField)
     keys, records, synced = ds.values(["key", "dsops_record", "dsops_synced_tags"]) if len(ds) else ([], [], [])
     current = {k: (r, t or []) for k, r, t in zip(keys, records, synced)}
     gone = [k for k in current if k not in wanted]
@@ -193,6 +211,26 @@ def _fill(fs, s: Sample, filepath: str, record: str, manifest: Manifest, version
     fs["manifest_version"] = version
     fs["dsops_record"] = record
     fs[GT_FIELD] = ground_truth(s, manifest.classes)
+    if PRELABEL_FIELD in fs.field_names or certainty(s) is not None:
+        fs[PRELABEL_FIELD] = certainty(s)
+
+
+def save_review_view(dataset: str) -> int:
+    """Save the view REVIEW_VIEW of ``dataset``: its unreviewed pre-labelled images, least certain first; returns
+    how many (0: no view saved, an older one removed)."""
+    import fiftyone as fo
+
+    ds = fo.load_dataset(dataset)
+    if ds.has_saved_view(REVIEW_VIEW):
+        ds.delete_saved_view(REVIEW_VIEW)
+    if not ds.has_sample_field(PRELABEL_FIELD):
+        return 0
+    view = ds.match_tags(TAG_UNREVIEWED).sort_by(PRELABEL_FIELD)
+    n = len(view)
+    if n:
+        ds.save_view(REVIEW_VIEW, view, description="pre-labelled images nobody reviewed, least certain first "
+                                                    "(lowest model score; no box = 0)")
+    return n
 
 
 # --- predictions ------------------------------------------------------------------------------------------------

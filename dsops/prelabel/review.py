@@ -204,3 +204,13 @@ def origin_counts(samples) -> dict | None:
                 key = "model, accepted" if b.reviewed else "model, unreviewed"
             r["boxes"][key] += 1
     return rows if any_origin else None
+
+
+def certainty(sample: Sample) -> float | None:
+    """How sure the model was of a pre-labelled image: its lowest model-box score (0 for a pre-labelled image the
+    model found nothing in: a missed drone is the costliest error); None when the image was not pre-labelled.
+    `dsops view` shows unreviewed images in this order, least certain first."""
+    scores = [b.score for b in sample.boxes if b.source in ("model", "model-edited") and b.score is not None]
+    if scores:
+        return float(min(scores))
+    return 0.0 if TAG_UNREVIEWED in sample.tags or TAG_REVIEWED in sample.tags else None
