@@ -3,7 +3,8 @@
     .venv/bin/python benchmarks/prelabel.py --model work/models/qs0-e20 \
         --dataset work/quickstart/split/manifest.jsonl                    # a manifest: its test split
     .venv/bin/python benchmarks/prelabel.py --model runs/dn/best.pt --dataset labelimg/ --conf 0.25 0.4 0.5
-    .venv/bin/python benchmarks/prelabel.py --model m.onnx --dataset dn/labels --images dn/images --classes dn/classes.txt
+    .venv/bin/python benchmarks/prelabel.py --model m.onnx --dataset dn/normalized-labels --images dn/images \
+        --classes dn/drone.names --class-map merge.yaml             # a YOLO folder; the model's names mapped
 
 --dataset: a manifest (.jsonl; --split, default its test split when it has one) or any folder ingest reads (LabelImg
 VOC / YOLO / CreateML, Ultralytics data.yaml, ...). Per threshold, the share of true boxes that need no correction
@@ -28,6 +29,9 @@ def main(argv=None) -> int:
     p.add_argument("--split", choices=["train", "val", "test"], help="only this split (manifest default: test)")
     p.add_argument("--images", help="image folder of a folder dataset (default: beside the annotations)")
     p.add_argument("--format", default="auto", help="format of a folder dataset (default: auto)")
+    p.add_argument("--classes", help="class-names file of a YOLO folder (default: its classes.txt)")
+    p.add_argument("--dataset-class-map", help="class map applied when ingesting a folder dataset")
+    p.add_argument("--limit", type=int, help="only the first N images (quick looks)")
     p.add_argument("--conf", type=float, nargs="+", default=[0.25], help="thresholds (default 0.25)")
     p.add_argument("--iou", type=float, default=0.7)
     p.add_argument("--imgsz", type=int)
@@ -47,7 +51,12 @@ def main(argv=None) -> int:
     weights = resolve_model(a.model)
     kwargs = {"threads": a.threads} if weights.suffix == ".onnx" else {}
     backend = load_backend(weights, a.imgsz, **kwargs)
-    manifest, samples, what = load_dataset(a.dataset, split=a.split, images=a.images, fmt=a.format)
+    dcm = ClassMap.load(a.dataset_class_map) if a.dataset_class_map else None
+    manifest, samples, what = load_dataset(a.dataset, split=a.split, images=a.images, fmt=a.format,
+                                           classes=a.classes, class_map=dcm)
+    if a.limit:
+        samples = samples[: a.limit]
+        what += f", first {len(samples)} images"
     cm = ClassMap.load(a.class_map) if a.class_map else None
     res = measure(backend, manifest, samples, confs=a.conf, iou=a.iou, class_map=cm, progress=True)
     res.update(model=str(weights), dataset=what, imgsz=list(backend.imgsz))

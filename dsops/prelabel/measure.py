@@ -32,6 +32,7 @@ class Tally:
     predicted: int = 0
     images: int = 0
     untouched: int = 0
+    ious: list = field(default_factory=list)   # IoU of every matched pair of the same class
 
     def to_dict(self) -> dict:
         truth = sum(self.boxes.values())
@@ -40,11 +41,13 @@ class Tally:
                 "false": self.false, "share": share, "false_share_of_predicted":
                 self.false / self.predicted if self.predicted else 0.0, "images": self.images,
                 "untouched_images": self.untouched, "untouched_share": self.untouched / self.images if self.images else 0.0,
-                "corrections_per_image": (truth - self.boxes["ok"] + self.false) / self.images if self.images else 0.0}
+                "corrections_per_image": (truth - self.boxes["ok"] + self.false) / self.images if self.images else 0.0,
+                "median_iou_matched": float(np.median(self.ious)) if self.ious else None}
 
 
-def classify(truth_xyxy: np.ndarray, truth_cls: list[str], pred_xyxy: np.ndarray, pred_cls: list[str]):
-    """-> (kind per true box, number of false pre-labels)."""
+def classify(truth_xyxy: np.ndarray, truth_cls: list[str], pred_xyxy: np.ndarray, pred_cls: list[str],
+             ious_out: list | None = None):
+    """-> (kind per true box, number of false pre-labels); ``ious_out`` collects the IoU of same-class pairs."""
     kinds = ["missed"] * len(truth_cls)
     if len(truth_cls) and len(pred_cls):
         ious = box_iou(truth_xyxy, pred_xyxy)
@@ -55,6 +58,8 @@ def classify(truth_xyxy: np.ndarray, truth_cls: list[str], pred_xyxy: np.ndarray
             used_t.add(t)
             used_p.add(p)
             kinds[t] = ("ok" if ious[t, p] >= OK_IOU else "move") if truth_cls[t] == pred_cls[p] else "relabel"
+            if ious_out is not None and kinds[t] != "relabel":
+                ious_out.append(float(ious[t, p]))
         false = len(pred_cls) - len(used_p)
     else:
         false = len(pred_cls)
@@ -62,7 +67,7 @@ def classify(truth_xyxy: np.ndarray, truth_cls: list[str], pred_xyxy: np.ndarray
 
 
 def load_dataset(dataset: str | os.PathLike, *, split: str | None = None, images: str | None = None,
-                 fmt: str = "auto"):
+                 fmt: str = "auto", classes: str | None = None, class_map=None):
     """A manifest (.jsonl; its ``split`` if given, else its test split when it has one, else all) or any folder /
     file ingest reads (LabelImg VOC / YOLO / CreateML, Ultralytics, ...) -> (manifest, samples, what was used)."""
     from dsops.core.manifest import Manifest
@@ -78,7 +83,8 @@ def load_dataset(dataset: str | os.PathLike, *, split: str | None = None, images
         raise UsageError("dataset not found", file=str(p), fix="pass a manifest .jsonl or a labelled folder")
     from dsops.ingest import SourceSpec, ingest
 
-    m, report = ingest([SourceSpec(str(p), fmt, images=images)], name=p.name, progress=False)
+    m, report = ingest([SourceSpec(str(p), fmt, images=images, classes=classes)], name=p.name,
+                       class_map=class_map, progress=False)
     if not m.samples:
         raise UsageError("no image was accepted", file=str(p), fix="check it with `dsops ingest`")
     samples = m.select(split=split) if split else list(m.samples)
@@ -119,7 +125,7 @@ def measure(backend, manifest, samples, *, confs=(0.25,), iou: float = 0.7, max_
         for t in tallies:
             kept = [r for r in rows if r[0] >= t.conf]
             pxy = np.array([r[1] for r in kept], np.float64).reshape(-1, 4)
-            kinds, false = classify(truth, tcls, pxy, [r[2] for r in kept])
+            kinds, false = classify(truth, tcls, pxy, [r[2] for r in kept], t.ious)
             for k in kinds:
                 t.boxes[k] += 1
             t.false += false
@@ -134,12 +140,13 @@ def measure(backend, manifest, samples, *, confs=(0.25,), iou: float = 0.7, max_
 def table(result: dict) -> str:
     """The correction table, one row per threshold (Markdown)."""
     out = ["| conf | true boxes | ok (IoU >= 0.9) | move (0.5-0.9) | relabel | missed | false (of pre-labels) | "
-           "untouched images | corrections / image |",
-           "|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+           "untouched images | corrections / image | median IoU (matched) |",
+           "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in result["by_conf"]:
         c, sh = r["counts"], r["share"]
         out.append(f"| {r['conf']:g} | {r['true_boxes']} | {c['ok']} ({sh['ok']:.1%}) | {c['move']} ({sh['move']:.1%}) "
                    f"| {c['relabel']} ({sh['relabel']:.1%}) | {c['missed']} ({sh['missed']:.1%}) | {r['false']} "
                    f"({r['false_share_of_predicted']:.1%}) | {r['untouched_images']}/{r['images']} "
-                   f"({r['untouched_share']:.1%}) | {r['corrections_per_image']:.2f} |")
+                   f"({r['untouched_share']:.1%}) | {r['corrections_per_image']:.2f} | "
+                   + ("-" if r["median_iou_matched"] is None else f"{r['median_iou_matched']:.3f}") + " |")
     return "\n".join(out)
