@@ -11,7 +11,7 @@ OPTIONAL_INPUTS = ("class_map",)   # a class-map YAML file (schemas/class-map.sc
 EXTRA_INPUTS = True                # every other input is one annotation source (a folder, data.yaml, list, JSON)
 OUTPUTS = {"manifest": "manifest.jsonl", "report": "report.json"}
 PARAMS_SCHEMA = "stage-ingest"
-CODE = ("dsops.ingest", "dsops.formats", "dsops.core", "cv2", "PIL")
+CODE = ("dsops.ingest", "dsops.formats", "dsops.core", "dsops.prelabel", "cv2", "PIL")  # prelabel: box origins
 DESCRIPTION = "read annotation sources (VOC, YOLO, ...) into a manifest + report; bad images are quarantined"
 
 

@@ -7,7 +7,7 @@ OPTIONAL_INPUTS = ("augment",)        # the augment stage's resolved pipeline YA
 OUTPUTS = {"run": "run"}
 PARAMS_SCHEMA = "train-config"        # the same keys as a `dsops train --config` file
 CODE = ("dsops.train", "dsops.data", "dsops.augment", "dsops.evaluate", "dsops.models", "dsops.inference",
-        "torch", "albumentations")
+        "dsops.prelabel.review", "torch", "albumentations")   # prelabel.review: exclude_unreviewed
 DESCRIPTION = "train ADG-YOLO / YOLO11 / YOLOv8 (params: schemas/train-config.schema.json) into a run folder"
 
 
