@@ -40,7 +40,8 @@ class Tally:
         return {"conf": self.conf, "true_boxes": truth, "predicted_boxes": self.predicted, "counts": dict(self.boxes),
                 "false": self.false, "share": share, "false_share_of_predicted":
                 self.false / self.predicted if self.predicted else 0.0, "images": self.images,
-                "untouched_images": self.untouched, "untouched_share": self.untouched / self.images if self.images else 0.0,
+                "untouched_images": self.untouched,
+                "untouched_share": self.untouched / self.images if self.images else 0.0,
                 "corrections_per_image": (truth - self.boxes["ok"] + self.false) / self.images if self.images else 0.0,
                 "median_iou_matched": float(np.median(self.ious)) if self.ious else None}
 
@@ -88,7 +89,8 @@ def load_dataset(dataset: str | os.PathLike, *, split: str | None = None, images
     if not m.samples:
         raise UsageError("no image was accepted", file=str(p), fix="check it with `dsops ingest`")
     samples = m.select(split=split) if split else list(m.samples)
-    return m, samples, f"folder {p} ({report.counts()['images']['accepted']} images)" + (f", split {split}" if split else "")
+    accepted = report.counts()["images"]["accepted"]
+    return m, samples, f"folder {p} ({accepted} images)" + (f", split {split}" if split else "")
 
 
 def measure(backend, manifest, samples, *, confs=(0.25,), iou: float = 0.7, max_det: int = 100, class_map=None,

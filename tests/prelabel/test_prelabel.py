@@ -106,7 +106,8 @@ def test_round_trip_prelabel_edit_reingest(tmp_path, fmt):
     s = prelabel(tmp_path / "images", model, fmt, out, conf=0.25, backend=FakeBackend())
     suffix = {"voc": ".xml", "yolo": ".txt", "createml": ".json"}[fmt]
     assert sorted(Path(p).name for p in s["written"]) == [k + suffix for k in "abcd"]
-    assert [Path(k["image"]).name for k in s["skipped"]] == ["e.png"] and s["skipped"][0]["reason"] == "annotation exists"
+    assert [Path(k["image"]).name for k in s["skipped"]] == ["e.png"]
+    assert s["skipped"][0]["reason"] == "annotation exists"
     assert (out / ("e" + suffix)).read_bytes() == before_e
     assert s["boxes"] == 6 and s["empty"] == 1
     doc = sidecar_mod.load(out / SIDECAR_NAME)                      # schema-checked
