@@ -45,5 +45,7 @@ def run(args) -> int:
     doc = {**summary, "output": str(args.output), "version": version}
     counts = ", ".join(f"{t} {n}" for t, n in summary["tag_counts"].items()) or "no tags"
     emit(args, doc, f"{args.output}: version {version[:12]} from {manifest.version}: {summary['samples']} samples "
-                    f"({summary['changed']} retagged, {summary['dropped_excluded']} excluded dropped); {counts}")
+                    f"({summary['changed']} retagged, {summary['dropped_excluded']} excluded dropped); {counts}"
+                    + (f"; {summary['prelabel_accepted']} pre-labelled images accepted (tagged prelabel:reviewed)"
+                       if summary.get("prelabel_accepted") else ""))
     return 0

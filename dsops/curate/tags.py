@@ -18,6 +18,7 @@ from dsops.core.io import atomic_write_json
 from dsops.core.manifest import Manifest
 from dsops.curate import fiftyone_db
 from dsops.curate.fiftyone_view import INFO_KEY, ISSUE_PREFIX
+from dsops.prelabel.review import accept_reviewed_tag
 
 EXCLUDE = "exclude"
 SNAPSHOT_KIND = "dsops.tags"
@@ -79,7 +80,7 @@ def apply_tags(manifest: Manifest, snapshot: TagSnapshot, *, drop_excluded: bool
                         f"({len(missing)} only in the manifest, {len(extra)} only in the dataset, e.g. {example!r})",
                         fix="refresh the dataset with `dsops view MANIFEST --no-app` (App tags survive a refresh), "
                             "then pull again")
-    samples, dropped, changed = [], 0, 0
+    samples, dropped, changed, accepted = [], 0, 0, 0
     for s in manifest.samples:
         tags = snapshot.tags[s.key]
         if drop_excluded and EXCLUDE in tags:
@@ -87,11 +88,15 @@ def apply_tags(manifest: Manifest, snapshot: TagSnapshot, *, drop_excluded: bool
             continue
         if tuple(tags) != tuple(sorted(set(s.tags))):
             changed += 1
-        samples.append(s.replace(tags=tags))
+        new, was_accepted = accept_reviewed_tag(s.replace(tags=tags))  # prelabel:reviewed set in the App
+        accepted += was_accepted
+        samples.append(new)
     counts = Counter(t for s in samples for t in s.tags)
     summary = {"dataset": snapshot.dataset, "parent_version": manifest.content_hash(), "samples": len(samples),
                "changed": changed, "dropped_excluded": dropped, "tag_counts": dict(sorted(counts.items()))}
+    if accepted:
+        summary["prelabel_accepted"] = accepted
     meta = {"stage": "tags-pull", "parent_version": manifest.content_hash(), "fiftyone_dataset": snapshot.dataset,
             "tags": {"drop_excluded": drop_excluded, "dropped": dropped, "changed": changed,
-                     "counts": summary["tag_counts"]}}
+                     "counts": summary["tag_counts"], **({"prelabel_accepted": accepted} if accepted else {})}}
     return manifest.with_samples(samples, **meta), summary

@@ -214,3 +214,16 @@ def certainty(sample: Sample) -> float | None:
     if scores:
         return float(min(scores))
     return 0.0 if TAG_UNREVIEWED in sample.tags or TAG_REVIEWED in sample.tags else None
+
+
+def accept_reviewed_tag(sample: Sample) -> tuple[Sample, bool]:
+    """Review in FiftyOne's App: a person who checked a pre-labelled image there tags it ``prelabel:reviewed``;
+    `dsops tags pull` then marks its model boxes accepted (``reviewed``) and drops ``prelabel:unreviewed``.
+    Returns (sample, whether it changed). Boxes moved or deleted need LabelImg (the App shows, it does not edit)."""
+    if TAG_REVIEWED not in sample.tags:
+        return sample, False
+    pending = TAG_UNREVIEWED in sample.tags or any(b.source == "model" and not b.reviewed for b in sample.boxes)
+    if not pending:
+        return sample, False
+    boxes = [_with(b, b.source, b.score, True) if b.source == "model" else b for b in sample.boxes]
+    return sample.replace(boxes=boxes, tags=[t for t in sample.tags if t != TAG_UNREVIEWED]), True

@@ -57,3 +57,29 @@ def _write(m, tmp_path):
     path = tmp_path / "loop.jsonl"
     m.write(path)
     return path
+
+
+def test_tagging_reviewed_in_the_app_accepts_the_model_boxes(tmp_path, dataset_name, capsys):
+    """A person checks an image in the App and tags it prelabel:reviewed; `dsops tags pull` accepts its boxes."""
+    import fiftyone as fo
+
+    from dsops.core.manifest import Manifest
+    from dsops.prelabel.review import unreviewed
+
+    _images(tmp_path / "frames")
+    (tmp_path / "m.onnx").write_bytes(b"x")
+    prelabel(tmp_path / "frames", tmp_path / "m.onnx", "voc", tmp_path / "frames", backend=FakeBackend())
+    m, _ = ingest([SourceSpec(str(tmp_path / "frames"), "voc")], name="loop", progress=False)
+    path = _write(m, tmp_path)
+    build_dataset(m, name=dataset_name)
+    ds = fo.load_dataset(dataset_name)
+    fs = ds.match({"key": "frames:a.png"}).first()
+    fs.tags = [*fs.tags, "prelabel:reviewed"]                         # what the App's tagger does
+    fs.save()
+    out = tmp_path / "accepted.jsonl"
+    assert main(["tags", "pull", str(path), "--dataset", dataset_name, "-o", str(out)]) == 0
+    assert "1 pre-labelled images accepted" in capsys.readouterr().out
+    new = {s.image: s for s in Manifest.read(out).samples}
+    assert not unreviewed(new["a.png"]) and all(b.reviewed and b.source == "model" for b in new["a.png"].boxes)
+    assert new["a.png"].tags == ("prelabel:reviewed",)
+    assert unreviewed(new["b.png"])
