@@ -11,7 +11,7 @@ KIND = "tags"
 INPUTS = ("manifest", "tags")
 OUTPUTS = {"manifest": "manifest.jsonl"}
 PARAMS_SCHEMA = "stage-tags"
-CODE = ("dsops.curate.tags", "dsops.core")
+CODE = ("dsops.curate.tags", "dsops.prelabel.review", "dsops.core")  # review: prelabel:reviewed tags
 DESCRIPTION = "apply App tags (dsops tags pull --snapshot) to a manifest; optionally drop `exclude`-tagged samples"
 
 
