@@ -96,7 +96,7 @@ def prelabel(images: str | os.PathLike, model: str | os.PathLike, fmt: str, out_
     model's class names (a dropped class writes no box). ``backend``: an already loaded detector (tests, loops).
     ``voc_path_dir``: the folder VOC's ``<path>`` names for the image (default: where it is; a pipeline stage
     writes in a staging folder and names the final one)."""
-    from dsops.core.image import decode, read_bytes
+    from dsops.core.image import ImageError, decode, read_bytes
     from dsops.deploy.runtime import load_backend
     from dsops.ingest.classmap import DROP
 
@@ -125,54 +125,60 @@ def prelabel(images: str | os.PathLike, model: str | os.PathLike, fmt: str, out_
     doc["models"][model_id] = {"path": str(model_path), "sha256": model_sha, "backend": backend.kind,
                                "names": names, "imgsz": list(backend.imgsz), "conf": conf, "iou": iou,
                                "class_map": class_map.to_dict() if class_map is not None else None}
-    classes = written_names
-    if fmt == "yolo":
-        classes, changed = _yolo_classes(out, written_names)
-        if changed:
-            yolo.write_classes(out / yolo.CLASSES_FILE, classes)
+    classes, classes_changed = written_names, False
+    if fmt == "yolo":  # names missing from classes.txt are appended (older files keep their ids)
+        classes, classes_changed = _yolo_classes(out, written_names)
     written, skipped, n_boxes, n_empty = [], [], 0, 0
     it = files
     if progress:
         from tqdm import tqdm
 
         it = tqdm(files, desc="prelabel", unit="img")
-    for img_path in it:
-        have = existing_annotation(img_path, out, fmt)
-        if have is not None:
-            skipped.append({"image": str(img_path), "annotation": str(have), "reason": "annotation exists"})
-            continue
-        data = read_bytes(img_path)
-        rgb = decode(data).pixels
-        if rgb is None:
-            skipped.append({"image": str(img_path), "annotation": None, "reason": "image does not decode"})
-            continue
-        H, W = rgb.shape[:2]
-        dets = backend.detect(rgb, conf=conf, iou=iou, max_det=max_det)
-        boxes, records = [], []
-        for xyxy, score, c in zip(dets.xyxy.tolist(), dets.conf.tolist(), dets.cls.tolist()):
-            model_label = names[int(c)]
-            label = mapped[model_label]
-            corners = labelimg_corners(xyxy, W, H)
-            if label is None or corners is None:
+    try:  # whatever is written is recorded, also when a later image fails
+        for img_path in it:
+            have = existing_annotation(img_path, out, fmt)
+            if have is not None:
+                skipped.append({"image": str(img_path), "annotation": str(have), "reason": "annotation exists"})
                 continue
-            boxes.append(Box(classes.index(label), *corners))
-            rec = {"label": label, "xyxy": list(corners), "model_xyxy": [round(float(v), 3) for v in xyxy],
-                   "score": round(float(score), 5), "model": model_id}
-            if label != model_label:
-                rec["model_label"] = model_label
-            records.append(rec)
-        ann = out / (img_path.stem + FORMATS[fmt].SUFFIX)
-        payload = _file_bytes(fmt, img_path, W, H, boxes, classes, voc_path_dir)
-        _write(ann, payload)
-        doc["files"][_rel_or_abs(ann, side_dir)] = {
-            "image": _rel_or_abs(img_path, side_dir), "image_sha256": sha256_bytes(data), "width": int(W),
-            "height": int(H), "format": fmt, "annotation_sha256": sha256_bytes(payload), "model": model_id,
-            "created": _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat(), "boxes": records}
-        written.append(str(ann))
-        n_boxes += len(boxes)
-        n_empty += not boxes
-    if written:
-        sidecar.write(side_path, doc)
+            try:
+                data = read_bytes(img_path)
+            except ImageError as e:
+                skipped.append({"image": str(img_path), "annotation": None, "reason": f"{e.code}: {e.args[0] if e.args else e}"})
+                continue
+            rgb = decode(data).pixels
+            if rgb is None:
+                skipped.append({"image": str(img_path), "annotation": None, "reason": "image does not decode"})
+                continue
+            H, W = rgb.shape[:2]
+            dets = backend.detect(rgb, conf=conf, iou=iou, max_det=max_det)
+            boxes, records = [], []
+            for xyxy, score, c in zip(dets.xyxy.tolist(), dets.conf.tolist(), dets.cls.tolist()):
+                model_label = names[int(c)]
+                label = mapped[model_label]
+                corners = labelimg_corners(xyxy, W, H)
+                if label is None or corners is None:
+                    continue
+                boxes.append(Box(classes.index(label), *corners))
+                rec = {"label": label, "xyxy": list(corners), "model_xyxy": [round(float(v), 3) for v in xyxy],
+                       "score": round(float(score), 5), "model": model_id}
+                if label != model_label:
+                    rec["model_label"] = model_label
+                records.append(rec)
+            ann = out / (img_path.stem + FORMATS[fmt].SUFFIX)
+            payload = _file_bytes(fmt, img_path, W, H, boxes, classes, voc_path_dir)
+            _write(ann, payload)
+            doc["files"][_rel_or_abs(ann, side_dir)] = {
+                "image": _rel_or_abs(img_path, side_dir), "image_sha256": sha256_bytes(data), "width": int(W),
+                "height": int(H), "format": fmt, "annotation_sha256": sha256_bytes(payload), "model": model_id,
+                "created": _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat(), "boxes": records}
+            written.append(str(ann))
+            n_boxes += len(boxes)
+            n_empty += not boxes
+    finally:
+        if written and classes_changed:
+            yolo.write_classes(out / yolo.CLASSES_FILE, classes)
+        if written:
+            sidecar.write(side_path, doc)
     return {"format": fmt, "out": str(out), "sidecar": str(side_path) if written else None, "model": model_id,
             "classes": classes, "images": len(files), "written": written, "skipped": skipped, "boxes": n_boxes,
             "empty": n_empty, "conf": conf}

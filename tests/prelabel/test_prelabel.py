@@ -267,3 +267,15 @@ def test_cli_with_a_real_checkpoint(tmp_path, make_image, capsys, one_torch_thre
     assert main(["ingest", str(tmp_path / "ann"), "--images", str(tmp_path / "frames"), "-o",
                  str(tmp_path / "m.jsonl")]) == 0
     assert "3 unreviewed" in capsys.readouterr().out
+
+
+def test_unreadable_images_are_skipped_with_their_reason(tmp_path):
+    imgs = _images(tmp_path / "images")
+    (tmp_path / "images" / "z.png").symlink_to(tmp_path / "gone.png")      # a dangling link
+    (tmp_path / "images" / "y.jpg").write_bytes(b"not a jpeg")
+    model = tmp_path / "m.onnx"
+    model.write_bytes(b"x")
+    s = prelabel(tmp_path / "images", model, "voc", tmp_path / "out", backend=FakeBackend())
+    reasons = {Path(k["image"]).name: k["reason"] for k in s["skipped"]}
+    assert reasons["z.png"].startswith("link-dangling") and reasons["y.jpg"] == "image does not decode"
+    assert len(s["written"]) == len(imgs)
