@@ -120,6 +120,19 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+def stop_view(view: subprocess.Popen, dataset: str) -> None:
+    """End `dsops view` with Ctrl+C, as a user does (it must exit 0), and delete its test dataset."""
+    import fiftyone as fo
+
+    view.send_signal(signal.SIGINT)
+    try:
+        assert view.wait(timeout=60) == 0
+    finally:
+        view.kill() if view.poll() is None else None
+        if fo.dataset_exists(dataset):
+            fo.delete_dataset(dataset)
+
+
 def test_app_shows_every_sample_stays_local_and_its_tags_come_back(tmp_path, synth_dataset):
     """The user's path: `dsops ingest` the synthetic LabelImg set, `dsops view` it, look at it in a browser, tag a
     sample `exclude` in the App, `dsops tags pull --drop-excluded`."""
@@ -186,10 +199,4 @@ def test_app_shows_every_sample_stays_local_and_its_tags_come_back(tmp_path, syn
     finally:
         if browser is not None:
             browser.close()
-        view.send_signal(signal.SIGINT)  # Ctrl+C: how a user ends `dsops view`
-        try:
-            assert view.wait(timeout=60) == 0
-        finally:
-            view.kill() if view.poll() is None else None
-            if fo.dataset_exists(name):
-                fo.delete_dataset(name)
+        stop_view(view, name)

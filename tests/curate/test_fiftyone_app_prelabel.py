@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import base64
 import os
-import signal
 import subprocess
 import sys
 import time
@@ -13,7 +12,7 @@ import uuid
 import pytest
 
 from dsops.curate import fiftyone_db
-from tests.curate.test_fiftyone_app import CHROMIUM, COUNT_JS, LOADED_JS, ROOT, Chromium, _free_port
+from tests.curate.test_fiftyone_app import CHROMIUM, COUNT_JS, LOADED_JS, ROOT, Chromium, _free_port, stop_view
 from tests.prelabel.test_prelabel import FakeBackend, _images, labelimg_save
 
 pytestmark = [
@@ -24,8 +23,6 @@ pytestmark = [
 
 
 def test_app_opens_on_the_unreviewed_images(tmp_path):
-    import fiftyone as fo
-
     from dsops.cli import main
     from dsops.ingest import SourceSpec, ingest
     from dsops.prelabel import prelabel
@@ -66,10 +63,4 @@ def test_app_opens_on_the_unreviewed_images(tmp_path):
     finally:
         if browser is not None:
             browser.close()
-        view.send_signal(signal.SIGINT)
-        try:
-            assert view.wait(timeout=60) == 0
-        finally:
-            view.kill() if view.poll() is None else None
-            if fo.dataset_exists(name):
-                fo.delete_dataset(name)
+        stop_view(view, name)
