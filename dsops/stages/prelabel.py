@@ -7,8 +7,6 @@ KIND = "prelabel"
 INPUTS = ("model", "images")       # a run folder (train.run) or model file; a folder of images
 OUTPUTS = {"dataset": "dataset"}   # the images (linked or copied), one LabelImg file each, .dsops-prelabel.json
 PARAMS_SCHEMA = "stage-prelabel"
-CODE = ("dsops.prelabel", "dsops.deploy.runtime", "dsops.inference", "dsops.formats", "dsops.models", "dsops.core",
-        "torch", "onnxruntime")
 DESCRIPTION = ("pre-label unlabelled images with a model as LabelImg VOC / YOLO / CreateML files (a folder to "
                "open in LabelImg; ingest it to get each box's origin)")
 
