@@ -29,9 +29,9 @@ def run(params: dict, inputs: dict[str, Path], outputs: dict[str, Path], *, cont
     for p in todo:  # LabelImg's own layout: the images and their files in one folder (links are followed by ingest)
         place_image(p, out / p.name, params.get("images", "symlink"))
     class_map = ClassMap.from_dict(params["class_map"]) if params.get("class_map") else None
-    s = prelabel(out, inputs["model"], fmt, out, conf=params.get("conf", 0.25), iou=params.get("iou", 0.7),
-                 max_det=params.get("max_det", 100), imgsz=params.get("imgsz"), class_map=class_map,
-                 progress=context.show_progress, voc_path_dir=context.final_outputs["dataset"])
+    given = {k: params[k] for k in ("conf", "iou", "max_det", "imgsz") if k in params}  # defaults: prelabel()'s
+    s = prelabel(out, inputs["model"], fmt, out, **given, class_map=class_map, progress=context.show_progress,
+                 voc_path_dir=context.final_outputs["dataset"])
     context.log.info("pre-labelled %d images (%d boxes, %d without a box); %d already labelled, left out",
                      len(s["written"]), s["boxes"], s["empty"], len(labelled))
     return {"format": fmt, "images": len(s["written"]), "boxes": s["boxes"], "empty": s["empty"],

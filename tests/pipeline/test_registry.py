@@ -19,7 +19,10 @@ def test_stage_module_keeps_the_contract(kind):
     if k.params_schema:
         jsonschema.Draft202012Validator.check_schema(load_schema(k.params_schema))
     versions = code_versions(k.code)
-    assert all(v and "not installed" not in v for v in versions.values()), versions
+    # rknnlite exists only on the RK3588S board (dsops.export.rknn_lite imports it there); every other import
+    # a stage reaches must be installed here
+    missing = {name for name, v in versions.items() if not v or "not installed" in v}
+    assert missing <= {"rknnlite"}, versions
 
 
 def test_core_stage_kinds_exist():

@@ -27,6 +27,7 @@ def _bindings() -> dict:
     from dsops.export.config import ExportConfig
     from dsops.ingest.ingest import IngestConfig, ingest
     from dsops.ingest.validate import validate_manifest
+    from dsops.prelabel.writer import prelabel
     from dsops.split.config import SplitConfig
     from dsops.synth.dataset import SynthConfig
     from dsops.train.config import TrainConfig
@@ -36,6 +37,7 @@ def _bindings() -> dict:
             "export": [(None, ExportConfig)], "ingest": [(("decode", "follow_links"), IngestConfig), (("decode",), ingest)],
             "split": [(None, SplitConfig)], "synth": [(None, SynthConfig)],
             "tags": [(("drop_excluded",), apply_tags)],
+            "prelabel": [(("conf", "iou", "max_det", "imgsz"), prelabel)],
             "train": [(None, TrainConfig)], "validate": [(("decode",), validate_manifest)]}
 
 
