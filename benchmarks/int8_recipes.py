@@ -7,7 +7,7 @@ and calibration draw, with the worst case and the spread. This is the measuremen
 
 Each (model, recipe, seed) is one real `dsops.export.export_int8` (20 validation images, the run's imgsz, its test
 split) with the gate off; the table prints per model the mean, worst and spread (max - min) of ΔmAP50 over the
-seeds. Recipes:
+seeds (worst: the largest |Δ|). Recipes:
   all-int8     every node INT8 (the export recipe until this benchmark)
   head-float   the last conv of each box / class branch and what follows it in float
   silu-float   ORT: each SiLU in float between a float conv output and one rounding (RKNN fuses it anyway)
@@ -70,8 +70,8 @@ def summary(results: list[dict]) -> str:
             d = [g["d50"] for g in got]
             widest = max((g["ci"] for g in got if g["ci"]), key=lambda c: c[1] - c[0], default=None)
             lines.append(f"| {model} | {recipe} | {be} | {' '.join(f'{x:+.2f}' for x in d)} | "
-                         f"{statistics.mean(d):+.2f} | {min(d):+.2f} | {max(d) - min(d):.2f} | "
-                         f"{min(g['d5095'] for g in got):+.2f} | "
+                         f"{statistics.mean(d):+.2f} | {max(d, key=abs):+.2f} | {max(d) - min(d):.2f} | "
+                         f"{max((g['d5095'] for g in got), key=abs):+.2f} | "
                          + (f"{widest[0]:+.2f} .. {widest[1]:+.2f}" if widest else "-") + " |")
     return "\n".join(lines)
 

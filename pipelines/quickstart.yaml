@@ -111,6 +111,6 @@ stages:
     params:                    # schemas/stage-export.schema.json
       imgsz: 320
       calib: {count: 20, seed: 0}
-      max_map50_drop: 1.0      # INT8 may lose at most 1 mAP50 point against FP32, else the run fails
+      max_map50_drop: 1.0      # the run fails if INT8 loses > 1 mAP50 point and the loss's 95 % interval excludes 0
     outputs:
       export: export
