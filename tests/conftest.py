@@ -18,6 +18,12 @@ os.environ.setdefault("FIFTYONE_DO_NOT_TRACK", "true")
 os.environ.setdefault("NO_ALBUMENTATIONS_UPDATE", "1")
 
 
+@pytest.fixture(autouse=True, scope="session")
+def layout_cache(tmp_path_factory):
+    """The trainer's memory-layout cache (dsops.train.layout) for this test session only, never the user's."""
+    os.environ["DSOPS_CACHE_DIR"] = str(tmp_path_factory.mktemp("dsops-cache"))
+
+
 @pytest.fixture(scope="session")
 def dronenet() -> Path:
     if not (DRONENET / "images").is_dir():

@@ -1,4 +1,5 @@
-"""The training configuration: one dataclass, defaults = the paper's (ADG-YOLO, Drones 2025, 9, 707, Sec. 4.1),
+"""The training configuration: one dataclass, defaults = the paper's (ADG-YOLO, Drones 2025, 9, 707, Sec. 4.1; its
+500-epoch schedule makes ``optimizer: auto`` pick its SGD),
 validated against ``schemas/train-config.schema.json`` and saved into every checkpoint and the run record."""
 from __future__ import annotations
 
@@ -31,7 +32,8 @@ class TrainConfig:
     time_budget: float | None = None   # seconds: train as many epochs as fit (re-estimated after each; epochs moves)
     batch: int = 16                    # global batch (split over DDP ranks)
     nbs: int = 64                      # nominal batch: gradients accumulate to it, weight decay scales with it
-    optimizer: str = "SGD"             # "SGD" | "AdamW"
+    optimizer: str = "auto"            # "auto" | "SGD" | "AdamW"; auto: AdamW (lr fitted to the class count) for runs
+                                       # of <= 10000 optimizer steps, SGD (the paper's recipe) above (dsops.train.optim)
     lr0: float = 0.01
     lrf: float = 0.01                  # final lr = lr0 * lrf, linear decay
     momentum: float = 0.937
@@ -52,7 +54,7 @@ class TrainConfig:
     # execution
     device: str = "auto"               # "auto" | "cpu" | "cuda" | "cuda:N"
     precision: str = "auto"            # "auto" | "fp32" | "bf16" | "fp16"; auto: fp16 AMP on CUDA, bf16 on AMX CPUs
-    channels_last: bool | None = None  # None: on when precision is bf16/fp16
+    channels_last: bool | None = None  # None: on with bf16/fp16; fp32 on the CPU: the layout a probe measures faster
     workers: int = 2
     threads: int | None = None         # torch intra-op threads (None: all cores of this process)
     seed: int = 0

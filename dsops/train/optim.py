@@ -3,11 +3,60 @@ schedule and the per-iteration warm-up (bias lr from ``warmup_bias_lr`` down, ot
 ``warmup_momentum`` up), as in the YOLOv5/v8 recipe the paper trains with."""
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass, replace
+
 import numpy as np
 import torch
 from torch import nn
 
 from dsops.train.config import TrainConfig
+
+
+# optimizer: auto. Below this many optimizer steps AdamW, above it SGD (Ultralytics' rule and threshold). Measured:
+# DroneNet 400 / 100 images, imgsz 320, 10 epochs (70 steps) on a 2-core AMD EPYC: SGD lr 0.01 reached val mAP50
+# 0.273, AdamW at the fitted lr 0.646 (README, "optimizer: auto"). The paper's 500 epochs over 2363 images (18500
+# steps at nbs 64) stay on SGD, so the default reproduces its recipe.
+AUTO_SGD_ABOVE_STEPS = 10_000
+AUTO_ADAMW_MOMENTUM = 0.9
+
+
+def auto_adamw_lr(nc: int) -> float:
+    """AdamW's learning rate fitted to the class count: 0.002 for one class, lower for more (Ultralytics' fit)."""
+    return round(0.002 * 5 / (4 + nc), 6)
+
+
+@dataclass(frozen=True)
+class OptimizerChoice:
+    """What ``optimizer: auto`` (or an explicit name) resolves to for this run; recorded in run.json."""
+    name: str            # "SGD" | "AdamW"
+    lr0: float
+    momentum: float      # SGD momentum / AdamW beta1
+    warmup_bias_lr: float
+    steps: int           # optimizer steps the run plans (images / max(batch, nbs), rounded up, x epochs)
+    rule: str            # why: "asked for" | "auto: N steps <= 10000" ...
+
+    def apply(self, cfg: TrainConfig) -> TrainConfig:
+        return replace(cfg, optimizer=self.name, lr0=self.lr0, momentum=self.momentum,
+                       warmup_bias_lr=self.warmup_bias_lr)
+
+    def to_dict(self) -> dict:
+        return {"name": self.name, "lr0": self.lr0, "momentum": self.momentum, "warmup_bias_lr": self.warmup_bias_lr,
+                "steps": self.steps, "rule": self.rule}
+
+
+def resolve_optimizer(cfg: TrainConfig, train_images: int, nc: int) -> OptimizerChoice:
+    """auto: SGD with the config's lr0 / momentum (defaults: the paper's) when the run plans more than
+    AUTO_SGD_ABOVE_STEPS optimizer steps; below, AdamW with lr auto_adamw_lr(nc), beta1 0.9 and no bias warm-up
+    (a bias lr of 0.1 would throw Adam's first steps far off), in place of the config's lr0 / momentum."""
+    steps = math.ceil(train_images / max(cfg.batch, cfg.nbs)) * cfg.epochs
+    if cfg.optimizer != "auto":
+        return OptimizerChoice(cfg.optimizer, cfg.lr0, cfg.momentum, cfg.warmup_bias_lr, steps, "asked for")
+    if steps > AUTO_SGD_ABOVE_STEPS:
+        return OptimizerChoice("SGD", cfg.lr0, cfg.momentum, cfg.warmup_bias_lr, steps,
+                               f"auto: {steps} steps > {AUTO_SGD_ABOVE_STEPS}")
+    return OptimizerChoice("AdamW", auto_adamw_lr(nc), AUTO_ADAMW_MOMENTUM, 0.0, steps,
+                           f"auto: {steps} steps <= {AUTO_SGD_ABOVE_STEPS}")
 
 
 def build_optimizer(model: nn.Module, cfg: TrainConfig, weight_decay: float) -> torch.optim.Optimizer:
@@ -25,7 +74,9 @@ def build_optimizer(model: nn.Module, cfg: TrainConfig, weight_decay: float) -> 
     if cfg.optimizer == "SGD":
         opt = torch.optim.SGD(no_decay, lr=cfg.lr0, momentum=cfg.momentum, nesterov=cfg.nesterov)
     else:
-        opt = torch.optim.AdamW(no_decay, lr=cfg.lr0, betas=(cfg.momentum, 0.999), weight_decay=0.0)
+        # fused: one kernel for all parameters, and no per-step read of the step counters (.item()) that the
+        # for-each implementation does for its bias correction
+        opt = torch.optim.AdamW(no_decay, lr=cfg.lr0, betas=(cfg.momentum, 0.999), weight_decay=0.0, fused=True)
     opt.add_param_group({"params": decay, "weight_decay": weight_decay})
     opt.add_param_group({"params": bias, "weight_decay": 0.0})
     return opt

@@ -20,7 +20,7 @@ from torch import nn
 
 from dsops.augment import build_compose, load_pipeline
 from dsops.augment.pipeline import serialize
-from dsops.core.cpus import usable_cores
+from dsops.core.cpus import cpu_has_amx, cpu_info, describe_cpu, usable_cores
 from dsops.core.errors import DataError, UsageError
 from dsops.core.io import atomic_write_json, atomic_write_text
 from dsops.core.manifest import Manifest
@@ -33,7 +33,7 @@ from dsops.train.checkpoint import read_checkpoint, rng_state, save_checkpoint, 
 from dsops.train.config import TrainConfig
 from dsops.train.ema import ModelEMA, unwrap
 from dsops.train.loss import DetectionLoss, LossGains
-from dsops.train.optim import build_optimizer, lr_factor, warmup
+from dsops.train.optim import OptimizerChoice, build_optimizer, lr_factor, resolve_optimizer, warmup
 from dsops.train.record import (code_version, package_versions, read_results, split_hashes, write_results)
 
 
@@ -44,13 +44,6 @@ def resolve_device(name: str) -> torch.device:
         raise UsageError(f"device {name!r} asked for, but this torch build sees no CUDA GPU",
                          fix="use device: cpu (or auto), or install a CUDA build of torch")
     return torch.device(name)
-
-
-def cpu_has_amx() -> bool:
-    try:
-        return "amx_bf16" in Path("/proc/cpuinfo").read_text()
-    except OSError:
-        return False
 
 
 BF16_CAPABILITY = (8, 0)  # Ampere and later: bf16 tensor cores. Volta / Turing (V100 7.0, T4 7.5) emulate bf16
@@ -151,7 +144,6 @@ class Trainer:
         self.precision = resolve_precision(cfg.precision, self.device, recorded)
         if recorded is not None and self.precision != recorded:
             self.notes.append(f"resumed a {recorded} run in {self.precision}")
-        self.channels_last = cfg.channels_last if cfg.channels_last is not None else self.precision != "fp32"
         self.deterministic = resolve_deterministic(cfg.deterministic, self.device)
         torch.set_num_threads(process_threads(cfg.threads, self.dist.local_world))
         seed_everything(cfg.seed, self.deterministic, self.device)
@@ -210,6 +202,7 @@ class Trainer:
         model = build_model(cfg.model, nc=len(self.names), scale=cfg.scale).to(self.device)
         if cfg.weights and self.resume_ckpt is None:
             self._load_weights(model, Path(cfg.weights))
+        self._choose_layout(model)
         if self.channels_last:
             model = model.to(memory_format=torch.channels_last)
         self.model_config = model.config.to_dict()
@@ -231,12 +224,34 @@ class Trainer:
             self.model = torch.compile(self.model)
         self.accumulate = max(round(cfg.nbs / cfg.batch), 1)
         wd = cfg.weight_decay * cfg.batch * self.accumulate / cfg.nbs
-        self.optimizer = build_optimizer(unwrap(self.model), cfg, wd)
+        recorded = self.resume_ckpt["run"].get("optimizer") if self.resume_ckpt is not None else None
+        self.optim = (OptimizerChoice(**recorded) if recorded  # a resume keeps what auto chose when the run began
+                      else resolve_optimizer(cfg, len(self.train_set), len(self.names)))
+        # lr0 / momentum / bias warm-up as chosen; the schedule keeps reading self.cfg (a time budget moves epochs)
+        self.optim_cfg = self.optim.apply(cfg)
+        self.optimizer = build_optimizer(unwrap(self.model), self.optim_cfg, wd)
         self.lf = lr_factor(cfg)
         self.scheduler = torch.optim.lr_scheduler.LambdaLR(self.optimizer, lr_lambda=self.lf)
         self.scaler = torch.amp.GradScaler("cuda", enabled=self.precision == "fp16")
         self.loss_fn = DetectionLoss(len(self.names), unwrap(self.model).stride.tolist(), unwrap(self.model).reg_max,
                                      LossGains(cfg.box, cfg.cls, cfg.dfl), topk=cfg.topk).to(self.device)
+
+    def _choose_layout(self, model: nn.Module) -> None:
+        from dsops.train.layout import cached_choice, resolve_channels_last
+
+        recorded = self.resume_ckpt["run"].get("channels_last") if self.resume_ckpt is not None else None
+        probe = (lambda: cached_choice(model, model.config.to_dict(), self.cfg.imgsz, self.local_batch)
+                 ) if self.dist.main else (lambda: (False, None))
+        choice = resolve_channels_last(self.cfg.channels_last, self.precision, self.device, recorded, probe)
+        # every rank trains in the layout rank 0 measured (DDP's gradient buckets follow the parameters' strides)
+        self.channels_last, self.layout_probe = D.broadcast_object(choice, self.dist)
+        if self.layout_probe:
+            p = self.layout_probe
+            self.notes.append(f"layout: channels_last {'on' if self.channels_last else 'off'} (fwd+bwd of {p['batch']} "
+                              f"images: NCHW {p['nchw_s']:.2f} s, channels_last {p['channels_last_s']:.2f} s"
+                              + (f"; measured earlier, kept in {p['cached']}" if "cached" in p else "") + ")")
+            if "cache_error" in p:
+                self.notes.append(f"warning: layout choice not cached ({p['cache_error']})")
 
     def _load_weights(self, model: nn.Module, path: Path) -> None:
         ckpt = read_checkpoint(path)
@@ -275,9 +290,11 @@ class Trainer:
         self.log(f"training {cfg.model} ({self.params / 1e6:.2f} M params) on {len(self.train_set)} images, "
                  f"val {len(self.val_samples)}, imgsz {cfg.imgsz}, batch {cfg.batch} x {self.dist.world} proc, "
                  f"{self.device} {self.precision}{' channels_last' if self.channels_last else ''}"
+                 f"{'' if self.device.type == 'cuda' else f' on {describe_cpu()}'}"
                  f"{' compiled' if cfg.compile else ''}"
                  f"{f', {self.cache_bytes / 2 ** 20:.0f} MB cached' if self.cache_bytes else ''}, "
-                 f"epochs {self.start_epoch}..{cfg.epochs - 1}")
+                 f"epochs {self.start_epoch}..{cfg.epochs - 1}, {self.optim.name} lr0 {self.optim.lr0:g} "
+                 f"({self.optim.rule})")
         for note in self.notes:
             self.log(note)
         metrics = {}
@@ -350,7 +367,7 @@ class Trainer:
         for i, (images, targets, _) in enumerate(bar):
             it = i + nb * epoch
             if it <= warmup_iters:
-                warmup(self.optimizer, cfg, it, warmup_iters, epoch, self.lf)
+                warmup(self.optimizer, self.optim_cfg, it, warmup_iters, epoch, self.lf)
             x = images.to(self.device, non_blocking=True).float().div_(255.0)
             if self.channels_last:
                 x = x.contiguous(memory_format=torch.channels_last)
@@ -426,7 +443,7 @@ class Trainer:
     def record_summary(self) -> dict:
         return {"manifest_sha256": self.manifest.content_hash(), "precision": self.precision,
                 "channels_last": self.channels_last, "device": str(self.device), "world_size": self.dist.world,
-                "weights_from": self.weights_from}
+                "weights_from": self.weights_from, "optimizer": self.optim.to_dict()}
 
     def _write_record(self) -> None:
         import yaml
@@ -443,8 +460,11 @@ class Trainer:
             "val_images": len(self.val_samples),
             "augment": {"source": self.pipeline.source, "pipeline": self.pipeline.to_dict(),
                         "seed": self.cfg.seed, "albumentations": serialize(self.compose)},
+            "optimizer": self.optim.to_dict(),
             "execution": {"device": str(self.device), "device_name": _device_name(self.device),
+                          "cpu": cpu_info(), "torch_cpu_capability": torch.backends.cpu.get_cpu_capability(),
                           "precision": self.precision, "channels_last": self.channels_last,
+                          "channels_last_probe": self.layout_probe,
                           "threads": torch.get_num_threads(), "world_size": self.dist.world,
                           "workers": self.cfg.workers, "accumulate": self.accumulate, "compile": self.cfg.compile,
                           "cache_mb": round(self.cache_bytes / 2 ** 20, 1),

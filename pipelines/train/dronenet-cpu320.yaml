@@ -9,6 +9,7 @@
 model: adg-yolo
 imgsz: 320
 epochs: 30
+optimizer: SGD          # as when the figures named above were measured (auto would pick AdamW for so short a run)
 batch: 16
 nbs: 16
 max_train_images: 400

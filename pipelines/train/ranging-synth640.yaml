@@ -19,6 +19,7 @@
 model: adg-yolo
 imgsz: 640
 epochs: 11
+optimizer: SGD          # as when the figures named above were measured (auto would pick AdamW for so short a run)
 batch: 16
 nbs: 16                # no accumulation: 127 optimizer steps an epoch instead of 32 in so short a schedule
 lr0: 0.01

@@ -2,6 +2,7 @@
 model: yolo11n
 imgsz: 160
 epochs: 25
+optimizer: SGD          # as when its figures were measured (auto would pick AdamW for so short a run)
 batch: 16
 nbs: 16
 close_mosaic: 5

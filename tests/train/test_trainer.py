@@ -137,7 +137,9 @@ DDP_RTOL = 2e-5
 def test_ddp_on_gloo_matches_one_process(synth_manifest, tmp_path):
     import torch.multiprocessing as mp
 
-    cfg = {**TINY, "plots": False}
+    # NCHW pinned: one process convolves batches of 8, each rank batches of 4, and oneDNN's channels_last kernels
+    # (which auto may pick) sum in a batch-dependent order that moves the near-zero first-epoch box loss by ~1e-4
+    cfg = {**TINY, "plots": False, "channels_last": False}
     train(TrainConfig(**cfg), synth_manifest, tmp_path / "one", progress=False)
     mp.spawn(_ddp_worker, args=(2, _free_port(), {**cfg, "sync_bn": True}, str(synth_manifest),
                                 str(tmp_path / "two")), nprocs=2, join=True)
