@@ -1,74 +1,307 @@
-"""Training throughput (img/s) of adg-yolo and yolo11n at imgsz 320, batch 16, on 400 DroneNet images, this CPU.
+"""dsops training against the reference (Ultralytics), same DroneNet data and schedule, one run, one table.
 
-    .venv/bin/python benchmarks/train.py                       # both models, bf16 + channels_last (the default)
-    .venv/bin/python benchmarks/train.py --cache --compile     # + RAM cache, + torch.compile
-    .venv/bin/python benchmarks/train.py --precision fp32 --models yolo11n --threads 2 --workers 2
+    # the full comparison (the default schedule: 400 train / 100 val, imgsz 320, batch 16, 10 epochs, seed 0,
+    # SGD lr0 0.01 for both, from scratch); Ultralytics runs in its own venv, never in dsops':
+    .venv/bin/python benchmarks/train.py --reference-python /work/refvenv/bin/python --precision fp32 bf16 \\
+        --variant "optimizer=AdamW lr0=0.002 momentum=0.9 warmup_bias_lr=0" --out benchmarks/results/train-CPU.json
+    .venv/bin/python benchmarks/train.py --fast --cache --compile            # img/s only (2 epochs, no validation)
 
-Two training epochs per model through the real trainer (mosaic, albumentations pipeline, loss, SGD, EMA), no
-validation; img/s is that of the second epoch (steady state: oneDNN primitives built, compile done, workers
-warm) and counts images through forward + loss + backward + step, loader included. The first epoch's wall time,
-which holds any compile, is printed beside it. The reference (Ultralytics, single-threaded, no loader workers,
-CPU) runs ~5-6 img/s (yolo11n) and 4-6 (ADG-YOLO) here. Numbers on a shared machine depend on the load: the
-script prints the load average before and after.
+Rows per model: the reference (or, without --reference-python, its stored figure with date and CPU), then dsops
+through the real trainer (dsops.train.trainer.train) once per --precision, then once per --variant (TrainConfig
+overrides, at the first precision). Columns: train img/s in steady state (median of the epochs after the first:
+oneDNN primitives built, any compile done, workers warm; images through forward + loss + backward + step, loader
+included), wall time of the whole schedule incl. per-epoch validation, val mAP50 / mAP50-95 of the last epoch's
+EMA under dsops' evaluator (letterbox, NMS conf 0.001 / IoU 0.7, COCO protocol: for the reference, its own
+predictions on the val images, scored here), and for the reference row its own val mAP beside.
+
+The reference side: ``benchmarks/train_reference.py`` under ``--reference-python`` (a scratch venv:
+``python3 -m venv REF && REF/bin/pip install torch torchvision ultralytics``), on the same images written as an
+Ultralytics dataset (``dsops convert --to ultralytics --images symlink``), from scratch from a model YAML
+(adg-yolo: ``reference_yaml``, what ``dsops model yaml`` writes; Ultralytics' own models: its own YAML), offline
+(see that script). Threads: both sides get --threads (default: all cores of this process); Ultralytics left to
+itself takes min(8, cores - 1) and, on the CPU, no loader workers (it forces workers=0 there; dsops keeps
+--workers). ``--reference-threads 0`` leaves it its own choice.
+
+--fast keeps the old throughput check: 2 epochs, mosaic on (close_mosaic 0), no validation on the dsops side,
+deterministic off; img/s only (Ultralytics still validates after its last epoch: it always does; its img/s leaves
+that out, its wall does not).
+
+Data: DroneNet's normalized labels (subset generalization), the first --images samples as train and the next
+--val-images as val. Numbers on a shared machine depend on the load: the load average is printed per row.
 """
 from __future__ import annotations
 
 import argparse
+import contextlib
+import json
 import os
+import platform
+import shutil
+import statistics
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 DRONENET = Path(os.environ.get("DSOPS_DRONENET", ROOT.parent / "shared" / "datasets" / "drone-net"))
+REFERENCE_SCRIPT = Path(__file__).resolve().with_name("train_reference.py")
+# The last full comparison on a CPU without AMX (issue 15), shown when no reference interpreter is given.
+STORED_REFERENCE = {
+    "adg-yolo": {"row": "Ultralytics (stored)", "date": "2026-12-16", "cpu": "AMD EPYC (Zen 3), 2 cores; avx2, no "
+                 "avx512f, no amx_bf16", "versions": {"ultralytics": "8.4.190", "torch": "2.14.1"},
+                 "img_s": 6.6, "wall_s": 616.0, "mAP50": 0.259, "mAP50_95": 0.095,
+                 "ultralytics_val": {"mAP50": 0.222, "mAP50_95": 0.074},
+                 "schedule": "DroneNet 400 / 100, imgsz 320, batch 16, 10 epochs, SGD lr0 0.01, seed 0"},
+}
 
 
-def dronenet_manifest(out: Path, n: int) -> Path:
+def cpu_description() -> dict:
+    """CPU model, the vector ISAs that decide which arithmetic is fast, usable cores."""
+    try:
+        from dsops.core.cpus import cpu_info  # where the training record takes it from, once it has it
+        return cpu_info()
+    except ImportError:
+        pass
+    from dsops.core.cpus import usable_cores
+
+    model, flags = platform.processor() or platform.machine(), set()
+    text = Path("/proc/cpuinfo").read_text() if Path("/proc/cpuinfo").is_file() else ""
+    for line in text.splitlines():
+        key, _, value = (part.strip() for part in line.partition(":"))
+        if key == "model name":
+            model = value
+        elif key == "flags":
+            flags = set(value.split())
+            break
+    return {"model": model, "isa": [f for f in ("amx_bf16", "avx512_bf16", "avx512f", "avx2") if f in flags],
+            "cores": usable_cores()}
+
+
+def dronenet_manifest(out: Path, n_train: int, n_val: int) -> Path:
     from dsops.ingest import SourceSpec, ingest
 
     m, _ = ingest([SourceSpec(path=str(DRONENET / "normalized-labels"), format="yolo", subset="generalization",
                               images=str(DRONENET / "images"), classes=str(DRONENET / "drone.names"))],
                   name="dronenet", progress=False)
-    m = m.with_samples([s.replace(split="train") for s in m.samples[:n]])
-    path = out / "dronenet400.jsonl"
+    if len(m.samples) < n_train + n_val:
+        raise SystemExit(f"DroneNet has {len(m.samples)} samples, fewer than {n_train} + {n_val}")
+    m = m.with_samples([s.replace(split="train") for s in m.samples[:n_train]]
+                       + [s.replace(split="val") for s in m.samples[n_train:n_train + n_val]])
+    path = out / f"dronenet{n_train}-{n_val}.jsonl"
     m.write(path)
     return path
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--models", nargs="+", default=["adg-yolo", "yolo11n"])
-    ap.add_argument("--images", type=int, default=400)
-    ap.add_argument("--imgsz", type=int, default=320)
-    ap.add_argument("--batch", type=int, default=16)
-    ap.add_argument("--precision", default="auto", choices=["auto", "fp32", "bf16"])
-    ap.add_argument("--threads", type=int, default=None, help="torch threads (default: all cores)")
-    ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--cache", action="store_true", help="decoded images in RAM (filled before the first epoch)")
-    ap.add_argument("--compile", action="store_true", help="torch.compile the train step")
-    args = ap.parse_args()
+def parse_variant(text: str) -> dict:
+    """'optimizer=AdamW lr0=0.002' -> {"optimizer": "AdamW", "lr0": 0.002} (values read as YAML scalars)."""
+    import yaml
 
+    out = {}
+    for item in text.replace(",", " ").split():
+        key, eq, value = item.partition("=")
+        if not eq:
+            raise SystemExit(f"--variant {text!r}: {item!r} is not KEY=VALUE")
+        out[key] = yaml.safe_load(value)
+    return out
+
+
+def steady(per_epoch: list[float]) -> float | None:
+    xs = per_epoch[1:] or per_epoch
+    return round(statistics.median(xs), 2) if xs else None
+
+
+def dsops_row(args, model: str, manifest: Path, run: Path, precision: str, variant: dict) -> dict:
     from dsops.train.config import TrainConfig
     from dsops.train.record import read_results
     from dsops.train.trainer import train
 
-    with tempfile.TemporaryDirectory() as tmp:
-        manifest = dronenet_manifest(Path(tmp), args.images)
-        for name in args.models:
-            cfg = TrainConfig(model=name, imgsz=args.imgsz, batch=args.batch, epochs=2, workers=args.workers,
-                              precision=args.precision, threads=args.threads, plots=False, close_mosaic=0,
-                              val_split="none", deterministic=False, cache=args.cache, compile=args.compile)
-            load0 = os.getloadavg()[0]
-            t0 = time.time()
-            run = Path(tmp) / name
-            s = train(cfg, manifest, run, progress=False)
-            first = float(read_results(run / "results.csv")[0]["time"])
-            print(f"{name}: {s['img_s']:.1f} img/s (imgsz {args.imgsz}, batch {args.batch}, {args.images} images, "
-                  f"{s['precision']}{', compiled' if args.compile else ''}{', cached' if args.cache else ''}, "
-                  f"threads {args.threads or os.cpu_count()}, workers {args.workers}; first epoch {first:.0f} s, "
-                  f"wall {time.time() - t0:.0f} s; load average {load0:.1f} -> {os.getloadavg()[0]:.1f})",
-                  flush=True)
+    cfg = TrainConfig(model=model, imgsz=args.imgsz, batch=args.batch, epochs=args.epochs, seed=args.seed,
+                      optimizer=args.optimizer, lr0=args.lr0, close_mosaic=args.close_mosaic, workers=args.workers,
+                      precision=precision, threads=args.threads, cache=args.cache, compile=args.compile,
+                      plots=False, val_split="none" if args.fast else "val",
+                      deterministic=False if args.fast else None).replace(**variant)
+    load0, t0 = os.getloadavg()[0], time.perf_counter()
+    s = train(cfg, manifest, run, progress=False)
+    wall = time.perf_counter() - t0
+    per_epoch = [float(r["img_s"]) for r in read_results(run / "results.csv")]
+    execution = json.loads((run / "run.json").read_text())["execution"]
+    label = f"dsops {precision}" + (f" -> {s['precision']}" if precision != s["precision"] else "")
+    label += "".join(f", {k}={v}" for k, v in variant.items())
+    return {"row": label, "model": model, "precision": s["precision"], "config": cfg.to_dict(),
+            "threads": execution["threads"], "workers": execution["workers"],
+            "img_s": steady(per_epoch), "img_s_per_epoch": per_epoch, "wall_s": round(wall, 1),
+            "mAP50": s["final"].get("mAP50"), "mAP50_95": s["final"].get("mAP50_95"), "ultralytics_val": None,
+            "load": [round(load0, 2), round(os.getloadavg()[0], 2)]}
+
+
+def reference_row(args, model: str, manifest_path: Path, work: Path) -> dict:
+    """Ultralytics in a subprocess of --reference-python; its predictions scored by dsops' evaluator here."""
+    import numpy as np
+    import yaml
+
+    from dsops import formats
+    from dsops.core.cpus import usable_cores
+    from dsops.core.manifest import Manifest
+    from dsops.evaluate.metrics import evaluate
+    from dsops.inference import Detections
+    from dsops.models import reference_yaml, resolve
+
+    m = Manifest.read(manifest_path)
+    data = work / "ultralytics-data"
+    if not (data / "data.yaml").is_file():
+        formats.get("ultralytics").write(m, data, images="symlink")
+    family, _ = resolve(model)
+    if family.startswith("yolo"):  # one Ultralytics ships (yolo11n, yolov8s, ...): its own YAML
+        net = f"{model}.yaml"
+    else:
+        net = str(work / f"{model}.yaml")
+        Path(net).write_text(yaml.safe_dump(reference_yaml(model, len(m.classes)), sort_keys=False))
+    val = m.select(split="val")
+    threads = (args.threads or usable_cores()) if args.reference_threads is None else args.reference_threads
+    spec = {"data": str(data / "data.yaml"), "model": net, "imgsz": args.imgsz, "batch": args.batch,
+            "epochs": args.epochs, "seed": args.seed, "optimizer": args.optimizer, "lr0": args.lr0,
+            "close_mosaic": args.close_mosaic, "deterministic": not args.fast, "cache": args.cache,
+            "threads": threads, "val": not args.fast, "project": str(work / f"ultralytics-{model}"),
+            "predict": [] if args.fast else [{"key": s.key, "path": str(m.image_path(s))} for s in val],
+            "conf": 0.001, "iou": 0.7}
+    spec_path, result_path, log = (work / f"ref-{model}.{x}" for x in ("spec.json", "result.json", "log"))
+    spec_path.write_text(json.dumps(spec))
+    env = {**os.environ, "YOLO_OFFLINE": "1", "YOLO_AUTOINSTALL": "false", "YOLO_VERBOSE": "false",
+           "YOLO_CONFIG_DIR": str(work / "ultralytics-config"), "PYTHONPATH": ""}
+    if threads:
+        env["OMP_NUM_THREADS"] = str(threads)  # else its import sets 1
+    load0 = os.getloadavg()[0]
+    with open(log, "w") as f:
+        rc = subprocess.run([args.reference_python, str(REFERENCE_SCRIPT), str(spec_path), str(result_path)],
+                            stdout=f, stderr=subprocess.STDOUT, env=env, cwd=work).returncode
+    if rc:
+        raise SystemExit(f"the reference run failed (exit {rc}); its log, {log}, ends:\n"
+                         + "\n".join(log.read_text(errors="replace").splitlines()[-25:]))
+    r = json.loads(result_path.read_text())
+    ours = {"mAP50": None, "mAP50_95": None}
+    if r["predictions"]:
+        preds = {k: Detections(np.asarray(d["xyxy"], np.float32).reshape(-1, 4), np.asarray(d["conf"], np.float32),
+                               np.asarray(d["cls"], np.int64)) for k, d in r["predictions"].items()}
+        ours = evaluate(val, preds, list(m.classes), subsets=False)
+    per_epoch = [e["img_s"] for e in r["epochs"]]
+    label = (f"Ultralytics {r['versions']['ultralytics']} (torch {r['versions']['torch']}, {r['threads']} threads, "
+             f"{r['workers']} workers)")
+    return {"row": label, "model": model, "precision": "fp32",
+            "versions": r["versions"], "threads": r["threads"], "workers": r["workers"], "img_s": steady(per_epoch),
+            "img_s_per_epoch": per_epoch, "wall_s": r["wall_s"], "total_s": r["total_s"], "mAP50": ours["mAP50"],
+            "mAP50_95": ours["mAP50_95"], "ultralytics_val": r["ultralytics_val"], "predict_s": r["predict_s"],
+            "load": [round(load0, 2), round(os.getloadavg()[0], 2)]}
+
+
+def _f(x, fmt: str) -> str:
+    return "–" if x is None else format(x, fmt)
+
+
+def line(r: dict) -> str:
+    return (f"{r['row']}: {_f(r['img_s'], '.1f')} img/s, wall {_f(r['wall_s'], '.0f')} s, "
+            f"mAP50 {_f(r['mAP50'], '.3f')} mAP50-95 {_f(r['mAP50_95'], '.3f')}")
+
+
+def table(rows: list[dict]) -> str:
+    lines = ["| model | row | train img/s | wall, schedule incl. val | val mAP50 / mAP50-95 (dsops eval) | "
+             "(Ultralytics val) | load |", "|---|---|---:|---:|---:|---:|---|"]
+    for r in rows:
+        uv = r.get("ultralytics_val") or {}
+        lines.append(f"| {r['model']} | {r['row']} | {_f(r['img_s'], '.1f')} | {_f(r['wall_s'], '.0f')} s | "
+                     f"{_f(r['mAP50'], '.3f')} / {_f(r['mAP50_95'], '.3f')} | "
+                     f"{_f(uv.get('mAP50'), '.3f')} / {_f(uv.get('mAP50_95'), '.3f')} | "
+                     f"{' -> '.join(str(x) for x in r.get('load', [])) or '–'} |")
+    for r in rows:
+        if "schedule" in r:
+            lines.append(f"\n{r['row']}: Ultralytics {r['versions']['ultralytics']} on torch "
+                         f"{r['versions']['torch']}, measured on {r['schedule']}")
+    return "\n".join(lines)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--models", nargs="+", default=["adg-yolo"])
+    ap.add_argument("--images", type=int, default=400, help="training images")
+    ap.add_argument("--val-images", type=int, default=100)
+    ap.add_argument("--imgsz", type=int, default=320)
+    ap.add_argument("--batch", type=int, default=16)
+    ap.add_argument("--epochs", type=int, default=None, help="default 10 (--fast: 2)")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--optimizer", default="SGD", help="both sides (default SGD)")
+    ap.add_argument("--lr0", type=float, default=0.01, help="both sides")
+    ap.add_argument("--close-mosaic", type=int, default=None,
+                    help="mosaic off for the last N epochs, both sides (default 10, both trainers' own; --fast: 0)")
+    ap.add_argument("--precision", nargs="+", default=["auto"], choices=["auto", "fp32", "bf16"],
+                    help="one dsops row each")
+    ap.add_argument("--variant", action="append", default=[], metavar="'KEY=VALUE ...'",
+                    help="one more dsops row with these TrainConfig overrides (repeatable)")
+    ap.add_argument("--threads", type=int, default=None, help="torch threads, both sides (default: all cores)")
+    ap.add_argument("--reference-threads", type=int, default=None,
+                    help="the reference's threads if not --threads; 0: Ultralytics' own choice")
+    ap.add_argument("--workers", type=int, default=2, help="dsops loader workers (Ultralytics uses none on CPU)")
+    ap.add_argument("--cache", action="store_true", help="decoded images in RAM (both sides)")
+    ap.add_argument("--compile", action="store_true", help="dsops: torch.compile the train step")
+    ap.add_argument("--reference-python", help="a Python with ultralytics installed (a scratch venv)")
+    ap.add_argument("--fast", action="store_true", help="img/s only: 2 epochs, no validation, mosaic on")
+    ap.add_argument("--work", type=Path, help="keep the runs and the reference's files here (default: a temporary "
+                    "folder, deleted)")
+    ap.add_argument("--out", type=Path, help="write the results as JSON here (e.g. benchmarks/results/...)")
+    args = ap.parse_args()
+    args.epochs = args.epochs or (2 if args.fast else 10)
+    args.close_mosaic = args.close_mosaic if args.close_mosaic is not None else (0 if args.fast else 10)
+    variants = [parse_variant(v) for v in args.variant]
+
+    import torch
+
+    import dsops
+
+    cpu = cpu_description()
+    have = set(cpu["isa"])
+    isa = ", ".join([f for f in ("amx_bf16", "avx512f", "avx2") if f in have]
+                    + [f"no {f}" for f in ("amx_bf16", "avx512f") if f not in have])
+    load = os.getloadavg()
+    print(f"{cpu['model']} ({cpu['cores']} cores; {isa}); dsops {dsops.__version__}, torch {torch.__version__}; "
+          f"load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}", flush=True)
+    print(f"DroneNet {args.images} train / {args.val_images} val, imgsz {args.imgsz}, batch {args.batch}, "
+          f"{args.epochs} epochs{' (fast: no validation)' if args.fast else ''}, seed {args.seed}, "
+          f"{args.optimizer} lr0 {args.lr0}, close_mosaic {args.close_mosaic}, threads {args.threads or 'all'}, "
+          f"dsops workers {args.workers}{', cached' if args.cache else ''}{', compiled' if args.compile else ''}",
+          flush=True)
+    rows = []
+    with contextlib.ExitStack() as stack:
+        work = args.work or Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="dsops-bench-train-")))
+        work.mkdir(parents=True, exist_ok=True)
+        manifest = dronenet_manifest(work, args.images, args.val_images)
+        for model in args.models:
+            if args.reference_python:
+                rows.append(reference_row(args, model, manifest, work))
+            elif model in STORED_REFERENCE:
+                ref = STORED_REFERENCE[model]
+                rows.append({**ref, "model": model, "row": f"{ref['row']}, {ref['date']}, {ref['cpu']}"})
+            else:
+                print(f"{model}: no reference row (no --reference-python, no stored figure)", flush=True)
+            runs = [(p, {}) for p in args.precision] + [(args.precision[0], v) for v in variants]
+            for i, (precision, variant) in enumerate(runs):
+                if rows and rows[-1]["model"] == model:
+                    print(f"{model}, {line(rows[-1])}", flush=True)
+                run = work / f"dsops-{model}-{i}"
+                shutil.rmtree(run, ignore_errors=True)  # a kept --work folder from an earlier run
+                rows.append(dsops_row(args, model, manifest, run, precision, variant))
+            print(f"{model}, {line(rows[-1])}", flush=True)
+    print("\n" + table(rows))
+    if args.out:
+        doc = {"kind": "dsops.benchmark.train", "schema_version": 1,
+               "date": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "cpu": cpu,
+               "versions": {"dsops": dsops.__version__, "torch": torch.__version__,
+                            "python": platform.python_version()},
+               "load_average_start": list(load),
+               "args": {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()}, "rows": rows}
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(doc, indent=1) + "\n")
+        print(f"wrote {args.out}")
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())
