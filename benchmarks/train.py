@@ -45,6 +45,7 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))  # this checkout's dsops, wherever the interpreter's own install points
 DRONENET = Path(os.environ.get("DSOPS_DRONENET", ROOT.parent / "shared" / "datasets" / "drone-net"))
 REFERENCE_SCRIPT = Path(__file__).resolve().with_name("train_reference.py")
 # The last full comparison on a CPU without AMX (issue 15), shown when no reference interpreter is given.
@@ -257,6 +258,7 @@ def main() -> None:
 
     import dsops
 
+    print(f"dsops from {Path(dsops.__file__).parent}", flush=True)
     cpu = cpu_description()
     have = set(cpu["isa"])
     isa = ", ".join([f for f in ("amx_bf16", "avx512f", "avx2") if f in have]
