@@ -173,6 +173,8 @@ def reference_row(args, model: str, manifest_path: Path, work: Path) -> dict:
            "YOLO_CONFIG_DIR": str(work / "ultralytics-config"), "PYTHONPATH": ""}
     if threads:
         env["OMP_NUM_THREADS"] = str(threads)  # else its import sets 1
+    else:  # its own choice, untouched by this shell's setting
+        env.pop("OMP_NUM_THREADS", None)
     load0 = os.getloadavg()[0]
     with open(log, "w") as f:
         rc = subprocess.run([args.reference_python, str(REFERENCE_SCRIPT), str(spec_path), str(result_path)],
