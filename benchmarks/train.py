@@ -58,28 +58,6 @@ STORED_REFERENCE = {
 }
 
 
-def cpu_description() -> dict:
-    """CPU model, the vector ISAs that decide which arithmetic is fast, usable cores."""
-    try:
-        from dsops.core.cpus import cpu_info  # where the training record takes it from, once it has it
-        return cpu_info()
-    except ImportError:
-        pass
-    from dsops.core.cpus import usable_cores
-
-    model, flags = platform.processor() or platform.machine(), set()
-    text = Path("/proc/cpuinfo").read_text() if Path("/proc/cpuinfo").is_file() else ""
-    for line in text.splitlines():
-        key, _, value = (part.strip() for part in line.partition(":"))
-        if key == "model name":
-            model = value
-        elif key == "flags":
-            flags = set(value.split())
-            break
-    return {"model": model, "isa": [f for f in ("amx_bf16", "avx512_bf16", "avx512f", "avx2") if f in flags],
-            "cores": usable_cores()}
-
-
 def dronenet_manifest(out: Path, n_train: int, n_val: int) -> Path:
     from dsops.ingest import SourceSpec, ingest
 
@@ -261,12 +239,11 @@ def main() -> None:
     import dsops
 
     print(f"dsops from {Path(dsops.__file__).parent}", flush=True)
-    cpu = cpu_description()
-    have = set(cpu["isa"])
-    isa = ", ".join([f for f in ("amx_bf16", "avx512f", "avx2") if f in have]
-                    + [f"no {f}" for f in ("amx_bf16", "avx512f") if f not in have])
+    from dsops.core.cpus import cpu_info, describe_cpu
+
+    cpu = cpu_info()
     load = os.getloadavg()
-    print(f"{cpu['model']} ({cpu['cores']} cores; {isa}); dsops {dsops.__version__}, torch {torch.__version__}; "
+    print(f"{describe_cpu(cpu)}; dsops {dsops.__version__}, torch {torch.__version__}; "
           f"load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}", flush=True)
     print(f"DroneNet {args.images} train / {args.val_images} val, imgsz {args.imgsz}, batch {args.batch}, "
           f"{args.epochs} epochs{' (fast: no validation)' if args.fast else ''}, seed {args.seed}, "
