@@ -126,7 +126,10 @@ def stop_view(view: subprocess.Popen, dataset: str) -> None:
 
     view.send_signal(signal.SIGINT)
     try:
-        assert view.wait(timeout=30) == 0  # the shutdown gives up after 5 s (dsops.commands.view.shutdown)
+        # communicate, not wait: the test stopped reading at "App: ", and the server's request log since then can
+        # fill the pipe, where the view would block on its next write and never exit
+        out, _ = view.communicate(timeout=30)  # the shutdown gives up after 5 s (dsops.commands.view.shutdown)
+        assert view.returncode == 0, out[-4000:]
     finally:
         view.kill() if view.poll() is None else None
         if fo.dataset_exists(dataset):

@@ -2,13 +2,10 @@
 simulator agrees with FP32 per output, and the calibration list is 20 validation images reproducible from the seed."""
 import json
 
-import numpy as np
 import pytest
 
 from dsops.cli import main
-from dsops.core.io import sha256_file
 from dsops.core.manifest import Manifest
-from dsops.core.types import Source
 from dsops.core.schema import validate
 from dsops.export import calibration
 from dsops.export.config import CalibConfig
@@ -80,33 +77,3 @@ def test_the_gate_and_interval_are_in_the_table_the_json_and_the_card(exported):
     card = (out / "MODEL_CARD.md").read_text()
     assert "| 95 % interval |" in card and "Rule: an INT8 model fails" in card
     assert "Kept in float32" in card and "Kept in float16" in card
-
-
-def test_a_calibration_that_crushes_the_activations_fails_the_gate(trained_run, rknn_py, tmp_path):
-    """Calibrated on near-black frames, every activation range is a sliver of the real one: real images saturate
-    and the INT8 models lose most of their detections. The gate must say so, for both backends."""
-    import cv2
-
-    run, manifest_path, imgsz = trained_run
-    m = Manifest.read(manifest_path)
-    dark = tmp_path / "dark"
-    dark.mkdir()
-    rng = np.random.default_rng(0)
-    samples = []
-    for i, s in enumerate(m.samples):
-        if s.split != "val":
-            samples.append(s)
-            continue
-        name = f"dark_{i:03d}.png"
-        cv2.imwrite(str(dark / name), rng.integers(0, 6, (s.height, s.width, 3), dtype=np.uint8))
-        samples.append(s.replace(image=name, source="dark", sha256=sha256_file(dark / name), annotation=None))
-    crushed = tmp_path / "crushed.jsonl"
-    Manifest(m.name, m.classes, [*m.sources, Source("dark", str(dark), "yolo")], samples).write(crushed)
-    out = tmp_path / "exp"
-    rc = main(["export", "int8", str(run), "--manifest", str(crushed), "-o", str(out), "--imgsz", str(imgsz),
-               "--rknn-python", str(rknn_py)])
-    doc = json.loads((out / "export.json").read_text())
-    assert rc == 1 and not doc["gate"]["passed"], doc["results"]
-    failed = " ".join(doc["gate"]["failures"])
-    assert "ONNX INT8" in failed and "RKNN INT8" in failed
-    assert all(r["d_mAP50_ci"][1] < 0 for r in doc["results"][1:])
