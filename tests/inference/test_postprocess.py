@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 import torch
 
-from dsops.inference import Letterbox, box_iou, decode_rknn, nms, postprocess_decoded, postprocess_rknn
+from dsops.inference import (Letterbox, box_iou, box_overlap, decode_rknn, nms, postprocess_decoded,
+                             postprocess_rknn)
 
 
 def test_nms_suppresses_overlaps_only():
@@ -15,6 +16,14 @@ def test_nms_suppresses_overlaps_only():
     assert keep.tolist() == [3, 2]  # 3 suppresses 0 and 1 (IoU > 0.5); 2 is far away
     assert nms(boxes, scores, iou=0.99).tolist() == [3, 0, 1, 2]
     assert nms(np.zeros((0, 4), np.float32), np.zeros(0, np.float32), 0.5).tolist() == []
+
+
+def test_overlap_is_the_intersection_over_the_smaller_box():
+    whole = np.array([[0, 0, 100, 40]], np.float64)
+    part = np.array([[0, 10, 70, 40], [50, 0, 150, 40], [200, 0, 210, 10]], np.float64)   # inside, half out, apart
+    assert box_overlap(whole, part)[0].tolist() == pytest.approx([1.0, 0.5, 0.0])
+    assert box_overlap(part, whole)[:, 0].tolist() == pytest.approx([1.0, 0.5, 0.0])      # symmetric
+    assert box_iou(whole, part)[0, 0] == pytest.approx(0.525)  # IoU: the part box inside the whole one, 2100 / 4000
 
 
 def test_nms_matches_brute_force():
