@@ -6,6 +6,10 @@ detections vs the paper's EKF (and the size-velocity extension), plus a Q/R grid
 single   one drone weaving and receding at 30 fps; detections = truth + 5 % box noise, 15 % missed frames
          (dsops.deploy.simulate); error and jitter scored on frames that have a detection
 crossing three drones of one class on crossing paths, 5 % misses: id switches (CLEAR-MOT IDSW) per matcher
+flights  the exact truth of rendered flights (the axial 3 -> 30 m clip; two drones crossing at 8 m and 11 m), a
+         detector that misses frames and adds a second box on part of the drone: what `dsops detect` reports
+         (measured tracks; with --coast also the coasting ones), tracks per drone, found / extra objects per true
+         object (IoU >= 0.3), id switches
 rendered with --model: synthetic "random" trajectory clips (dsops synth sequences) run through the detector
 """
 from __future__ import annotations
@@ -24,7 +28,7 @@ sys.path.insert(0, str(ROOT))
 
 from dsops.deploy.ekf import EKFConfig  # noqa: E402
 from dsops.deploy.metrics import id_switches, match_truth, series_error  # noqa: E402
-from dsops.deploy.simulate import noisy, smooth_path  # noqa: E402
+from dsops.deploy.simulate import crossing_pass, flight_boxes, noisy, smooth_path, with_second_boxes  # noqa: E402
 from dsops.deploy.tracker import Tracker, TrackerConfig  # noqa: E402
 
 FPS = 30.0
@@ -66,6 +70,30 @@ def crossing(seed: int, cfg: TrackerConfig, frames: int = 240):
         pairs = match_truth(np.array([tb[f] for tb in truths]), np.array([o.xyxy for o in outs]).reshape(-1, 4))
         assign.append({g: outs[e].id for g, e in pairs})
     return id_switches(assign), len({i for a in assign for i in a.values()})
+
+
+def flight(truths: np.ndarray, seed: int, drop: float, second: float, coast: bool) -> dict:
+    """One run over ``truths`` (T, K, 4): counts of what is reported, tracks, found / extra per true box, IDSW."""
+    rng = np.random.default_rng(seed)
+    dets = [with_second_boxes(rng, noisy(rng, truths[:, k], pos_frac=0.05, size_frac=0.05, drop=drop), p=second)
+            for k in range(truths.shape[1])]
+    tr = Tracker(TrackerConfig())
+    shown = measured = coasting = found = 0
+    ids, assign = set(), []
+    for f in range(len(truths)):
+        boxes = np.concatenate([d[f] for d in dets])
+        outs = tr.update(f / FPS, boxes, [0] * len(boxes))
+        coasting += sum(not o.matched for o in outs)
+        outs = [o for o in outs if o.matched or coast]
+        shown += len(outs)
+        measured += sum(o.matched for o in outs)
+        ids |= {o.id for o in outs}
+        pairs = match_truth(truths[f], np.array([o.xyxy for o in outs]).reshape(-1, 4))
+        found += len(pairs)
+        assign.append({g: outs[e].id for g, e in pairs})
+    n = truths.shape[0] * truths.shape[1]
+    return {"reported": shown, "measured": measured, "coasting": coasting, "tracks": len(ids), "found": found / n,
+            "extra": (shown - found) / n, "idsw": id_switches(assign)}
 
 
 def rendered(backend, clips: int, cfg: TrackerConfig):
@@ -112,6 +140,18 @@ def main(argv=None) -> int:
         res = [crossing(s, TrackerConfig(match=match)) for s in range(args.seeds)]
         print(f"crossing {match:20s} id switches {sum(r[0] for r in res)} over {args.seeds} runs of 3 drones; "
               f"ids used {np.mean([r[1] for r in res]):.1f} per run (3 ideal)")
+    scenarios = {"axial 3->30 m": (flight_boxes("axial", 3.0, 30.0)[:, None], 0.2, 0.9),
+                 "crossing 8/11 m": (crossing_pass(90, 8.0, 11.0), 0.1, 0.3)}
+    for name, (truths, drop, second) in scenarios.items():
+        print(f"flights  {name}: {truths.shape[0]} frames x {truths.shape[1]} drones, {drop:.0%} missed, "
+              f"{second:.0%} second boxes (means over seeds)")
+        for coast in (False, True):
+            res = [flight(truths, s, drop, second, coast) for s in range(args.seeds)]
+            m = {k: np.mean([r[k] for r in res]) for k in res[0]}
+            print(f"         {'--coast' if coast else 'default':8s} reported {m['reported']:6.1f} (measured "
+                  f"{m['measured']:5.1f}; coasting {m['coasting']:5.1f})  tracks {m['tracks']:.1f} (most "
+                  f"{max(r['tracks'] for r in res)})  found {100 * m['found']:5.1f} %  extra/true {m['extra']:.3f}  "
+                  f"id switches {sum(r['idsw'] for r in res)}")
     if args.tune:
         print("grid (mean over seeds, filtered / raw): q_acc r_pos -> RMS ratio, jitter ratio")
         for qa, rp in itertools.product([1, 2, 4, 8], [0.04, 0.06, 0.08]):

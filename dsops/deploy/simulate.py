@@ -1,11 +1,33 @@
-"""Simulated detector output from true boxes (noise, misses, false positives), for tracking tests and benchmarks.
+"""Simulated detector output from true boxes (noise, misses, second boxes), for tracking tests and benchmarks.
 
 The noise model follows what a detector's boxes look like: centre and size errors proportional to the box width
-(plus a floor), independent per frame; a detection is missed with probability ``drop``.
+(plus a floor), independent per frame; a detection is missed with probability ``drop``. True boxes come from a
+synthetic path (``smooth_path``) or from a rendered flight's exact truth (``flight_boxes``, ``crossing_pass``).
 """
 from __future__ import annotations
 
 import numpy as np
+
+from dsops.optics.camera import PROFILES
+from dsops.synth.dataset import SequenceConfig, SynthConfig, render_clip
+
+
+def flight_boxes(trajectory: str, d0: float, d1: float, frames: int = 60, fps: float = 30.0,
+                 cls: str = "drone1", camera: str = "synth-vga") -> np.ndarray:
+    """(frames, 4) exact xyxy boxes of one drone's rendered flight, as ``dsops synth --sequence TRAJECTORY --d0 D0
+    --d1 D1 --cls CLS --pose fixed`` writes them to truth.json (the pixels are not drawn)."""
+    seq = SequenceConfig(clips=1, frames=frames, fps=fps, trajectory=trajectory, d0=d0, d1=d1, cls=cls)
+    cfg = SynthConfig(camera=PROFILES[camera], pose="fixed", sequence=seq, seed=0)
+    return np.array([objs[0].box.xyxy for _, _, _, objs, _ in render_clip(cfg, 0, draw=False)])
+
+
+def crossing_pass(frames: int = 90, near_m: float = 8.0, far_m: float = 11.0, camera: str = "synth-vga") -> np.ndarray:
+    """(frames, 2, 4) true boxes of two drone1 crossing on one image row: a lateral flight at ``near_m`` left to
+    right and one at ``far_m`` mirrored (right to left); mid-way the far drone's box lies inside the near one's."""
+    near = flight_boxes("lateral", near_m, near_m, frames, camera=camera)
+    far = flight_boxes("lateral", far_m, far_m, frames, camera=camera)
+    w = PROFILES[camera].width
+    return np.stack([near, np.stack([w - far[:, 2], far[:, 1], w - far[:, 0], far[:, 3]], 1)], 1)
 
 
 def smooth_path(rng: np.random.Generator, frames: int, fps: float, width: int = 640, height: int = 480,
@@ -35,4 +57,25 @@ def noisy(rng: np.random.Generator, truth: np.ndarray, pos_frac: float = 0.05, s
         cx, cy = (b[0] + b[2]) / 2 + rng.normal(0, sp), (b[1] + b[3]) / 2 + rng.normal(0, sp)
         nw, nh = max(1.0, w + rng.normal(0, ss)), max(1.0, h + rng.normal(0, ss * h / w))
         out.append(np.array([cx - nw / 2, cy - nh / 2, cx + nw / 2, cy + nh / 2]))
+    return out
+
+
+def with_second_boxes(rng: np.random.Generator, dets: list[np.ndarray | None], p: float = 0.9,
+                      scale: tuple[float, float] = (0.5, 0.8)) -> list[np.ndarray]:
+    """Per frame the (N, 4) boxes of ``dets`` plus, with probability ``p``, a second box on part of the same target
+    (``scale`` of its size, against one side of it): the duplicate a detector's NMS keeps when its boxes for one
+    drone overlap by less than the NMS IoU (a part box of scale 0.7 has IoU 0.49 with the whole)."""
+    out = []
+    for d in dets:
+        if d is None:
+            out.append(np.zeros((0, 4)))
+            continue
+        x1, y1, x2, y2 = d
+        boxes = [d]
+        if rng.random() < p:
+            s = rng.uniform(*scale)
+            w, h = s * (x2 - x1), s * (y2 - y1)
+            bx = x1 if rng.random() < 0.5 else x2 - w
+            boxes.append(np.array([bx, y2 - h, bx + w, y2]))
+        out.append(np.array(boxes, dtype=np.float64))
     return out

@@ -4,13 +4,23 @@ after M misses, coasting on the prediction through missed frames, stable ids.
 Per frame (time t):
   1. every track predicts to t (dt from the previous frame's timestamp);
   2. per class, detections are assigned to tracks by the Hungarian algorithm (scipy linear_sum_assignment) on
-     the squared Mahalanobis distance of the innovation (gate: chi-square, 4 dof; a pair outside the gate whose
-     boxes still overlap by IoU >= 0.3 is admitted at the gate's cost, so a lagging filter keeps its target) or
-     on 1 - IoU (gate: iou_min);
+     the squared Mahalanobis distance of the innovation (gate: chi-square, 4 dof) or on 1 - IoU (gate: iou_min).
+     Leaving a track and a detection unpaired costs the gate (half each), so only pairs inside the gate form:
+     without that price the algorithm makes as many pairs as it can, and a track that missed its drone grabs a
+     second box of the drone beside it (crossing drones);
+     then, a second pass: a track still without a detection takes a leftover box that overlaps its own by IoU >=
+     0.3 or by ``same_target_overlap`` (intersection over the smaller box): its target after a manoeuvre the filter
+     lags or a jump in box size the gate refuses. A leftover box covering a track paired in the first pass is that
+     track's second box and stays unpaired;
   3. matched tracks update; a tentative track with n_init hits is confirmed and gets the next id;
   4. unmatched tracks coast: a tentative one dies at once, a confirmed one after max_misses consecutive misses;
-  5. unmatched detections start tentative tracks.
-Only confirmed tracks are reported; a coasting track reports its predicted box with matched = False.
+  5. unmatched detections start tentative tracks, highest confidence first, except on a box that overlaps a live
+     track's box (or one born this frame) by ``same_target_overlap``: a detector's second box on one drone (a part
+     of it, or a looser copy NMS kept) would otherwise be confirmed after n_init frames as a second track of the
+     same target.
+Only confirmed tracks are output; a coasting one (``matched`` False, ``misses`` > 0) outputs its predicted box and
+the confidence of its last detection: what a caller reports of it is the caller's choice (``dsops detect`` reports
+measured tracks only unless asked, dsops/deploy/detect.py).
 """
 from __future__ import annotations
 
@@ -19,6 +29,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from dsops.deploy.ekf import BoxEKF, EKFConfig, xyxy_to_z
+from dsops.inference import box_iou, box_overlap
 
 CHI2_4DOF = {0.95: 9.488, 0.99: 13.277, 0.999: 18.467}
 _BIG = 1e9
@@ -33,12 +44,17 @@ class TrackerConfig:
     n_init: int = 3              # hits before a track is confirmed (reported, given an id)
     max_misses: int = 15         # consecutive missed frames a confirmed track coasts before it ends
     min_conf: float = 0.0        # detections below this confidence are ignored
+    # a box overlapping a live track's box by this share (intersection over the smaller box) is that track's target:
+    # it goes to the track if the track has no detection in the gate this frame, and starts no second track
+    same_target_overlap: float = 0.5
 
     def __post_init__(self):
         if self.match not in ("mahalanobis", "iou"):
             raise ValueError(f"match must be 'mahalanobis' or 'iou', got {self.match!r}")
         if self.n_init < 1 or self.max_misses < 0:
             raise ValueError("n_init must be >= 1 and max_misses >= 0")
+        if not 0 < self.same_target_overlap <= 1:
+            raise ValueError(f"same_target_overlap must be in (0, 1], got {self.same_target_overlap!r}")
 
     def to_dict(self) -> dict:
         return {**{k: v for k, v in self.__dict__.items() if k != "ekf"}, "ekf": self.ekf.to_dict()}
@@ -71,17 +87,26 @@ class TrackOutput:
     cls: int
     xyxy: np.ndarray            # filtered box (4,), original pixels
     velocity: np.ndarray        # (vx, vy) px/s
-    conf: float                 # confidence of the last matched detection
+    conf: float                 # confidence of the last matched detection (this frame's when matched)
     matched: bool               # False: coasting on the prediction this frame
     det_index: int              # index of the matched detection in this frame's input, -1 when coasting
+    misses: int = 0             # consecutive frames without a detection (0 when matched)
 
 
-def _iou_one(a: np.ndarray, b: np.ndarray) -> float:
-    iw = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
-    ih = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
-    inter = iw * ih
-    union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter
-    return inter / union if union > 0 else 0.0
+def _assign(cost: np.ndarray, miss: float) -> list[tuple[int, int]]:
+    """Minimum-cost (row, column) pairs of ``cost`` (rows: tracks, columns: detections) where leaving a row or a
+    column unpaired costs ``miss``: the (R + C) x (C + R) matrix [[cost, miss on the diagonal], [miss on the
+    diagonal, 0]] (the usual augmentation for assignment with non-assignment costs); pairs costing _BIG never form."""
+    from scipy.optimize import linear_sum_assignment
+
+    n, m = cost.shape
+    aug = np.full((n + m, m + n), _BIG)
+    aug[:n, :m] = cost
+    aug[:n, m:][np.diag_indices(n)] = miss
+    aug[n:, :m][np.diag_indices(m)] = miss
+    aug[n:, m:] = 0.0
+    rows, cols = linear_sum_assignment(aug)
+    return [(int(r), int(c)) for r, c in zip(rows, cols) if r < n and c < m and cost[r, c] < _BIG]
 
 
 class Tracker:
@@ -92,14 +117,34 @@ class Tracker:
         self.next_id = 1
 
     def _cost(self, tr: Track, z: np.ndarray, box: np.ndarray) -> float:
-        iou = _iou_one(tr.ekf.xyxy, box)
         if self.cfg.match == "mahalanobis":
             d2 = tr.ekf.mahalanobis2(z)
-            if d2 <= self.cfg.gate_chi2:
-                return d2
-            # a manoeuvre the filter lags behind: still the same target if the boxes overlap well
-            return self.cfg.gate_chi2 if iou >= max(self.cfg.iou_min, 0.3) else _BIG
+            return d2 if d2 <= self.cfg.gate_chi2 else _BIG
+        iou = float(box_iou(tr.ekf.xyxy[None], box[None])[0, 0])
         return 1.0 - iou if iou >= self.cfg.iou_min else _BIG
+
+    def _second_pass(self, ti: list[int], di: list[int], xyxy: np.ndarray, matched_det: dict[int, int]) -> None:
+        """Pair tracks ``ti`` left without a detection with leftover boxes ``di`` that are plainly their target though
+        the gate refused them (IoU >= 0.3, or one box mostly inside the other: a manoeuvre the filter lags, a
+        detector flipping between tight and loose boxes). No track may be born on such a box, so without this the
+        track would coast beside its own target. Adds to ``matched_det`` (track index -> detection index)."""
+        from scipy.optimize import linear_sum_assignment
+
+        paired = [self.tracks[k].ekf.xyxy for k in ti if k in matched_det]
+        ti = [k for k in ti if k not in matched_det]
+        di = [d for d in di if d not in matched_det.values()]
+        if paired and di:   # a box covering a paired track is that track's second box, not another's target
+            di = [d for d, o in zip(di, box_overlap(xyxy[di], np.array(paired)).max(1))
+                  if o < self.cfg.same_target_overlap]
+        if not ti or not di:
+            return
+        a = np.array([self.tracks[k].ekf.xyxy for k in ti])
+        ov = box_overlap(a, xyxy[di])
+        ok = (box_iou(a, xyxy[di]) >= max(self.cfg.iou_min, 0.3)) | (ov >= self.cfg.same_target_overlap)
+        rows, cols = linear_sum_assignment(-np.where(ok, ov, 0.0))
+        for r, col in zip(rows, cols):
+            if ok[r, col]:
+                matched_det[ti[r]] = di[col]
 
     def predicted(self, t: float) -> list[tuple[int, np.ndarray]]:
         """(class, predicted xyxy at time ``t``) of every confirmed track, leaving the filters as they are: where
@@ -109,8 +154,6 @@ class Tracker:
 
     def update(self, t: float, xyxy, cls, conf=None) -> list[TrackOutput]:
         """Feed one frame's detections (original pixels) taken at time ``t`` seconds; returns confirmed tracks."""
-        from scipy.optimize import linear_sum_assignment
-
         xyxy = np.asarray(xyxy, dtype=np.float64).reshape(-1, 4)
         cls = np.asarray(cls, dtype=np.int64).reshape(-1)
         conf = np.ones(len(cls)) if conf is None else np.asarray(conf, dtype=np.float64).reshape(-1)
@@ -129,10 +172,10 @@ class Tracker:
             if not ti or not di:
                 continue
             cost = np.array([[self._cost(self.tracks[k], zs[d], xyxy[d]) for d in di] for k in ti])
-            rows, cols = linear_sum_assignment(cost)
-            for r, col in zip(rows, cols):
-                if cost[r, col] < _BIG:
-                    matched_det[ti[r]] = di[col]
+            gate = self.cfg.gate_chi2 if self.cfg.match == "mahalanobis" else 1.0 - self.cfg.iou_min
+            for r, col in _assign(cost, 0.5 * gate * (1 + 1e-6)):   # a pair at the gate's cost still beats none
+                matched_det[ti[r]] = di[col]
+            self._second_pass(ti, di, xyxy, matched_det)
         alive, out = [], []
         used = set(matched_det.values())
         for k, tr in enumerate(self.tracks):
@@ -150,10 +193,9 @@ class Tracker:
                 if not tr.confirmed or tr.misses > self.cfg.max_misses:
                     continue  # the track ends
             alive.append(tr)
-        for d in keep:
-            d = int(d)
-            if d in used:
-                continue
+        for d in sorted((int(i) for i in keep if int(i) not in used), key=lambda i: -conf[i]):
+            if self._covers_live(xyxy[d], int(cls[d]), alive):
+                continue  # a second box on a target already tracked
             tr = Track(int(cls[d]), BoxEKF(zs[d], self.cfg.ekf), float(conf[d]), det_index=d)
             if self.cfg.n_init <= 1:
                 tr.id, self.next_id = self.next_id, self.next_id + 1
@@ -162,5 +204,10 @@ class Tracker:
         for tr in self.tracks:
             if tr.confirmed:
                 out.append(TrackOutput(tr.id, tr.cls, tr.ekf.xyxy, tr.ekf.x[2:4].copy(), tr.conf, tr.misses == 0,
-                                       tr.det_index))
+                                       tr.det_index, tr.misses))
         return out
+
+    def _covers_live(self, box: np.ndarray, c: int, tracks: list[Track]) -> bool:
+        """Whether ``box`` overlaps the current box of a track of class ``c`` by ``same_target_overlap`` or more."""
+        live = [tr.ekf.xyxy for tr in tracks if tr.cls == c]
+        return bool(live) and float(box_overlap(box[None], np.array(live)).max()) >= self.cfg.same_target_overlap

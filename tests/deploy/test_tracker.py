@@ -1,12 +1,14 @@
-"""Multi-target tracking on synthetic trajectories: error and jitter below raw detections, id stability."""
+"""Multi-target tracking on synthetic trajectories and rendered flights' truth: error and jitter below raw
+detections, id stability, one track per target."""
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
 from dsops.deploy.metrics import id_switches, match_truth, series_error
-from dsops.deploy.simulate import noisy, smooth_path
+from dsops.deploy.simulate import crossing_pass, flight_boxes, noisy, smooth_path, with_second_boxes
 from dsops.deploy.tracker import Tracker, TrackerConfig
+from dsops.inference import box_overlap
 
 FPS = 30.0
 
@@ -97,3 +99,69 @@ def test_crossing_targets_keep_their_ids(match):
 
 def test_id_switch_counter():
     assert id_switches([{0: 1, 1: 2}, {0: 1, 1: None}, {0: 2, 1: 2}, {0: 2}]) == 1
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_one_drone_one_track_through_dropouts_and_second_boxes(seed):
+    # the issue's clip (dsops synth --sequence axial --d0 3 --d1 30): 356 -> 33 px wide in 2 s; the detector misses
+    # 20 % of frames and in 90 % of the others adds a second box on part of the drone, as a loosely trained model
+    # does. Measured before the fix: 2-3 tracks, 114-116 outputs for 60 frames (seeds 0-1)
+    truth = flight_boxes("axial", 3.0, 30.0)
+    rng = np.random.default_rng(seed)
+    dets = noisy(rng, truth, pos_frac=0.05, size_frac=0.05, drop=0.2)
+    boxes = with_second_boxes(rng, dets, p=0.9)
+    assert sum(len(b) == 2 for b in boxes) >= 30
+    tr = Tracker(TrackerConfig())
+    outs = [tr.update(f / FPS, b, [0] * len(b), np.full(len(b), 0.8)) for f, b in enumerate(boxes)]
+    assert {o.id for frame in outs for o in frame} == {1}
+    # confirmed on the third of three frames in a row with a detection (n_init = 3), output in every frame after
+    first = next(f for f in range(2, len(dets)) if all(d is not None for d in dets[f - 2:f + 1]))
+    assert [bool(o) for o in outs] == [f >= first for f in range(len(dets))]
+    for f in range(first, len(truth)):
+        assert len(outs[f]) == 1
+        o = outs[f][0]
+        # measured exactly when the detector saw the drone, on the whole box, not the part
+        assert o.matched == (dets[f] is not None), f
+        if o.matched:
+            assert o.det_index == 0 and o.misses == 0
+            assert match_truth(truth[f:f + 1], o.xyxy[None]), f    # found: IoU >= 0.3
+        else:
+            assert o.misses >= 1 and o.det_index == -1
+
+
+def test_a_size_jump_the_gate_refuses_stays_on_its_track():
+    # a detector flipping between a whole-drone box and a box half as wide inside it (IoU 0.25): the Mahalanobis
+    # gate and the IoU >= 0.3 rescue refuse the pair, and no track may be born on it (it lies inside the track's box)
+    tr = Tracker(TrackerConfig())
+    big = np.array([100.0, 100.0, 200.0, 140.0])
+    for k in range(5):
+        out = tr.update(k / FPS, [big], [0])
+    assert [o.id for o in out] == [1]
+    small = np.array([125.0, 110.0, 175.0, 130.0])
+    for k in range(5, 10):
+        out = tr.update(k / FPS, [small], [0])
+        assert [(o.id, o.matched) for o in out] == [(1, True)]
+    assert len(tr.tracks) == 1
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_rendered_crossing_pass_keeps_two_ids(seed):
+    # two drone1 flights rendered on the same image row, one at 8 m left to right, one at 11 m mirrored (right to
+    # left): in the middle the far drone's box lies inside the near one's. Misses, jitter and second boxes as above
+    truths = crossing_pass(frames=90, near_m=8.0, far_m=11.0)     # (T, 2, 4)
+    near, far = truths[:, 0], truths[:, 1]
+    assert max(box_overlap(t[:1], t[1:])[0, 0] for t in truths) == pytest.approx(1.0)
+    rng = np.random.default_rng(seed)
+    dets = [with_second_boxes(rng, noisy(rng, t, pos_frac=0.04, size_frac=0.04, drop=0.1), p=0.3) for t in (near, far)]
+    tr = Tracker(TrackerConfig())
+    assign = []
+    for f in range(len(truths)):
+        boxes = np.concatenate([dets[0][f], dets[1][f]])
+        outs = [o for o in tr.update(f / FPS, boxes, [0] * len(boxes)) if o.matched]
+        pairs = match_truth(truths[f], np.array([o.xyxy for o in outs]).reshape(-1, 4))
+        assign.append({g: outs[e].id for g, e in pairs})
+        assert len(outs) <= 2, f
+    assert id_switches(assign) == 0
+    assert {i for a in assign for i in a.values()} == {1, 2}
+    seen = sum(len(boxes) > 0 for d in dets for boxes in d)
+    assert sum(len(a) for a in assign) >= 0.95 * seen - 6   # every measured drone found (less n_init frames)
