@@ -10,6 +10,11 @@ DESCRIPTION = """Run a detector (.pt checkpoint, .onnx FP32/INT8, or .rknn on th
 post-processing, filter each target with the paper's EKF, and measure its distance D = W*f/(p*s) from the
 filtered box width with a camera profile. Writes JSON Lines (one line per frame) or CSV (one row per object).
 
+An object is a track measured in this frame (a detection matched to it). A track that missed its detection coasts
+on the EKF's prediction for up to --max-misses frames; such predictions are counted but reported only with
+--coast, and then marked "matched": false with "conf": null (the last detection's confidence is "last_conf") and
+the distance noted as predicted. A detection overlapping a live track's box starts no second track.
+
 examples:
   dsops detect clip.mp4 --model runs/adg/best.pt --camera synth --out dets.jsonl --save-video annotated.mp4
   dsops detect data/frames --model model_int8.onnx --camera cam.yaml --fps 25 --out dets.csv
@@ -47,6 +52,9 @@ def add_arguments(p) -> None:
     p.add_argument("--no-track", action="store_true", help="report raw detections (no EKF, no track ids)")
     p.add_argument("--n-init", type=int, help="hits before a track is reported (default 3)")
     p.add_argument("--max-misses", type=int, help="missed frames a track coasts (default 15)")
+    p.add_argument("--coast", action="store_true",
+                   help="also report coasting tracks (EKF prediction, no detection this frame), marked "
+                        "matched: false, conf null")
     p.add_argument("--tracker", metavar="YAML", help="tracker + EKF noise config (schemas/tracker.schema.json); "
                                                      "the flags above override it")
     p.add_argument("--size-velocity", action="store_true",
@@ -76,7 +84,7 @@ def run(args) -> int:
     from tqdm import tqdm
 
     from dsops.optics.camera import get_camera
-    from dsops.deploy.detect import DetectConfig, RecordWriter, annotate, detect_stream, open_source
+    from dsops.deploy.detect import DetectConfig, RecordWriter, RunCounts, annotate, detect_stream, open_source
     from dsops.deploy.refine import RefineConfig
     from dsops.deploy.runtime import load_backend
     from dsops.deploy.tracker import TrackerConfig
@@ -93,7 +101,7 @@ def run(args) -> int:
     cfg = DetectConfig(conf=args.conf, iou=args.iou, track=not args.no_track, tracker=tracker,
                        camera=camera, widths=parse_widths(args.width),
                        refine=RefineConfig(enabled=args.refine, fill=args.refine_fill, max_zoom=args.refine_max_zoom,
-                                           max_targets=args.refine_max_targets))
+                                           max_targets=args.refine_max_targets), report_coasting=args.coast)
     backend = load_backend(args.model, args.imgsz)  # after every cheap check: loading a model takes seconds
     src = open_source(args.source, fps=args.fps)
     frames = src.frames if args.max_frames is None else itertools.islice(src.frames, args.max_frames)
@@ -111,19 +119,16 @@ def run(args) -> int:
             held["rgb"] = fr.rgb
             yield fr
 
-    n_frames = n_obj = 0
-    with_dist = 0
+    counts = RunCounts(tracked=cfg.track)
     lat = []
     t_start = time.perf_counter()
     bar = tqdm(total=total, unit="frame", desc="detect", disable=args.json)
     ok = False
     try:
         for rec in detect_stream(tap(frames), backend, cfg):
-            n_frames += 1
-            n_obj += len(rec.objects)
-            with_dist += sum(o.distance_m is not None for o in rec.objects)
+            counts.add(rec)
             lat.append(rec.latency_ms)
-            fps = n_frames / max(time.perf_counter() - t_start, 1e-9)
+            fps = counts.frames / max(time.perf_counter() - t_start, 1e-9)
             bar.set_postfix(fps=f"{fps:.1f}", objects=len(rec.objects), refresh=False)
             bar.update()
             if writer:
@@ -153,10 +158,10 @@ def run(args) -> int:
         if video is not None:
             video.release()
     wall = time.perf_counter() - t_start
-    doc = {"source": str(args.source), "model": str(args.model), "backend": backend.kind, "frames": n_frames,
-           "objects": n_obj, "with_distance": with_dist, "fps": round(n_frames / max(wall, 1e-9), 2),
+    doc = {"source": str(args.source), "model": str(args.model), "backend": backend.kind, **counts.to_dict(),
+           "fps": round(counts.frames / max(wall, 1e-9), 2),
            "latency_ms_mean": round(sum(lat) / len(lat), 2) if lat else None, "out": args.out,
            "config": cfg.to_dict()}
-    emit(args, doc, f"{n_frames} frames, {n_obj} objects ({with_dist} with a distance) at {doc['fps']} FPS "
-                    f"[{backend.kind}]" + (f"; wrote {args.out}" if args.out else ""))
+    emit(args, doc, f"{counts.line()} at {doc['fps']} FPS [{backend.kind}]"
+                    + (f"; wrote {args.out}" if args.out else ""))
     return 0

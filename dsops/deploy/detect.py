@@ -3,6 +3,12 @@
     for rec in detect_stream(open_source("clip.mp4"), backend, DetectConfig(camera=get_camera("synth"))):
         ...  # FrameRecord: frame, time_s, objects (track id, class, confidence, box, distance or why not)
 
+With tracking, an object is a confirmed track measured in this frame: its detection's confidence, its filtered box
+and the distance of that box. A track that found no detection this frame coasts on the EKF's prediction; it is
+reported only with ``report_coasting`` (``dsops detect --coast``), and then marked: ``matched`` false,
+``coast_frames`` > 0, ``conf`` null (its last detection's confidence is ``last_conf``), and a distance, if any,
+noted as predicted. Every frame counts its coasting tracks, reported or not.
+
 Sources: an image, a folder of images (time = index / fps), a video file (time from CAP_PROP_POS_MSEC) or a
 camera index (wall-clock time). Output: JSON Lines (one line per frame, schemas/detections.schema.json) or CSV
 (one row per object), optionally annotated images or an mp4v video.
@@ -113,11 +119,12 @@ class DetectConfig:
     camera: Camera | None = None          # None: no distances
     widths: dict = field(default_factory=dict)  # per-class width overrides, metres (None = unknown)
     refine: RefineConfig = field(default_factory=RefineConfig)  # zoomed re-detection of small targets
+    report_coasting: bool = False         # also report tracks coasting on the prediction (marked matched: false)
 
     def to_dict(self) -> dict:
         return {"conf": self.conf, "iou": self.iou, "max_det": self.max_det, "track": self.track,
                 "tracker": self.tracker.to_dict(), "camera": self.camera.to_dict() if self.camera else None,
-                "widths": dict(self.widths), "refine": self.refine.to_dict()}
+                "widths": dict(self.widths), "refine": self.refine.to_dict(), "report_coasting": self.report_coasting}
 
 
 @dataclass(frozen=True)
@@ -125,17 +132,23 @@ class ObjectRecord:
     track_id: int | None
     cls: int
     name: str
-    conf: float
+    conf: float | None                    # this frame's detection confidence; None when coasting
     xyxy: tuple[float, float, float, float]
     distance_m: float | None
-    distance_note: str | None
+    distance_note: str | None             # why distance_m is None, or that it is predicted (coasting)
     matched: bool = True                  # False: a coasting track (predicted box, no detection this frame)
+    coast_frames: int = 0                 # consecutive frames without a detection
+    last_conf: float | None = None        # coasting: the confidence of the track's last detection
 
     def to_dict(self) -> dict:
-        return {"track_id": self.track_id, "cls": self.cls, "name": self.name, "conf": round(self.conf, 5),
-                "xyxy": [round(float(v), 3) for v in self.xyxy],
-                "distance_m": None if self.distance_m is None else round(self.distance_m, 4),
-                "distance_note": self.distance_note, "matched": self.matched}
+        return {"track_id": self.track_id, "cls": self.cls, "name": self.name, "conf": _round(self.conf, 5),
+                "xyxy": [round(float(v), 3) for v in self.xyxy], "distance_m": _round(self.distance_m, 4),
+                "distance_note": self.distance_note, "matched": self.matched, "coast_frames": self.coast_frames,
+                "last_conf": _round(self.last_conf, 5)}
+
+
+def _round(v: float | None, digits: int) -> float | None:
+    return None if v is None else round(v, digits)
 
 
 @dataclass(frozen=True)
@@ -147,10 +160,11 @@ class FrameRecord:
     height: int
     objects: tuple[ObjectRecord, ...]
     latency_ms: float
+    coasting: int = 0          # confirmed tracks without a detection this frame, whether reported or not
 
     def to_dict(self) -> dict:
         return {"frame": self.frame, "time_s": round(self.time_s, 6), "source": self.source, "width": self.width,
-                "height": self.height, "latency_ms": round(self.latency_ms, 3),
+                "height": self.height, "latency_ms": round(self.latency_ms, 3), "coasting": self.coasting,
                 "objects": [o.to_dict() for o in self.objects]}
 
 
@@ -170,29 +184,79 @@ def detect_stream(frames, backend, cfg: DetectConfig) -> Iterator[FrameRecord]:
         if cfg.refine.enabled:
             predicted = tracker.predicted(fr.time_s) if tracker is not None else ()
             dets = refine(fr.rgb, dets, backend, cfg.refine, conf=cfg.conf, iou=cfg.iou, predicted=predicted)
-        objs = []
+        objs, coasting = [], 0
         if tracker is not None:
             for o in tracker.update(fr.time_s, dets.xyxy, dets.cls, dets.conf):
-                objs.append(_record(o.id, o.cls, names, o.conf, o.xyxy, ranger, o.matched))
+                coasting += not o.matched
+                if o.matched or cfg.report_coasting:
+                    objs.append(_record(o.id, o.cls, names, o.conf, o.xyxy, ranger, o.misses))
         else:
             for b, c, s in zip(dets.xyxy, dets.cls, dets.conf):
-                objs.append(_record(None, int(c), names, float(s), b, ranger, True))
-        yield FrameRecord(fr.index, fr.time_s, fr.name, w, h, tuple(objs), 1e3 * (time.perf_counter() - t0))
+                objs.append(_record(None, int(c), names, float(s), b, ranger, 0))
+        yield FrameRecord(fr.index, fr.time_s, fr.name, w, h, tuple(objs), 1e3 * (time.perf_counter() - t0),
+                          coasting)
 
 
-def _record(tid, cls, names, conf, xyxy, ranger, matched) -> ObjectRecord:
+def _record(tid, cls, names, conf, xyxy, ranger, coast_frames: int) -> ObjectRecord:
+    """One reported object; ``coast_frames`` > 0: a coasting track, whose box and distance are predictions and whose
+    ``conf`` (its last detection's) is kept apart as ``last_conf``."""
     name = names[cls] if 0 <= cls < len(names) else f"class{cls}"
     if ranger is None:
         d, note = None, "no camera profile given (--camera)"
     else:
         r = ranger.measure(xyxy, cls)
         d, note = r.distance_m, r.reason
-    return ObjectRecord(tid, int(cls), name, float(conf), tuple(float(v) for v in xyxy), d, note, matched)
+    matched = coast_frames == 0
+    if not matched and d is not None:
+        note = f"predicted: the track's box {coast_frames} frame(s) after its last detection"
+    return ObjectRecord(tid, int(cls), name, float(conf) if matched else None, tuple(float(v) for v in xyxy), d,
+                        note, matched, coast_frames, None if matched else float(conf))
+
+
+@dataclass
+class RunCounts:
+    """A run's counts, each kind apart: measured objects (a detection this frame), coasting predictions (confirmed
+    tracks without one; counted whether reported or not) and distinct tracks."""
+    tracked: bool = True
+    frames: int = 0
+    measured: int = 0
+    with_distance: int = 0      # measured objects with a distance
+    coasting: int = 0
+    coasting_reported: int = 0
+    track_ids: set = field(default_factory=set)
+
+    def add(self, rec: FrameRecord) -> None:
+        self.frames += 1
+        self.coasting += rec.coasting
+        for o in rec.objects:
+            if o.track_id is not None:
+                self.track_ids.add(o.track_id)
+            if o.matched:
+                self.measured += 1
+                self.with_distance += o.distance_m is not None
+            else:
+                self.coasting_reported += 1
+
+    def to_dict(self) -> dict:
+        return {"frames": self.frames, "objects": self.measured + self.coasting_reported, "measured": self.measured,
+                "with_distance": self.with_distance, "coasting": self.coasting,
+                "coasting_reported": self.coasting_reported, "tracks": len(self.track_ids) if self.tracked else None}
+
+    def line(self) -> str:
+        if not self.tracked:
+            return (f"{self.frames} frames: {self.measured} detections ({self.with_distance} with a distance), raw "
+                    "(no tracking)")
+        head = f"{self.frames} frames: {self.measured} measured objects ({self.with_distance} with a distance)"
+        shown = ("reported, matched: false" if self.coasting_reported
+                 else "not reported; --coast reports them" if self.coasting else "")
+        n = len(self.track_ids)
+        return (head + f", {self.coasting} coasting predictions" + (f" ({shown})" if shown else "")
+                + f", {n} track{'' if n == 1 else 's'}")
 
 
 # --- output --------------------------------------------------------------------------------------------------
 CSV_FIELDS = ("frame", "time_s", "source", "track_id", "cls", "name", "conf", "x1", "y1", "x2", "y2",
-              "distance_m", "distance_note", "matched")
+              "distance_m", "distance_note", "matched", "coast_frames", "last_conf")
 
 
 class RecordWriter:
@@ -215,9 +279,10 @@ class RecordWriter:
             return
         for o in rec.objects:
             d = o.to_dict()
-            self._csv.writerow([rec.frame, round(rec.time_s, 6), rec.source, "" if o.track_id is None else o.track_id,
-                                o.cls, o.name, d["conf"], *d["xyxy"], "" if o.distance_m is None else d["distance_m"],
-                                o.distance_note or "", int(o.matched)])
+            blank = {k: "" if v is None else v for k, v in d.items()}
+            self._csv.writerow([rec.frame, round(rec.time_s, 6), rec.source, blank["track_id"], o.cls, o.name,
+                                blank["conf"], *d["xyxy"], blank["distance_m"], blank["distance_note"],
+                                int(o.matched), o.coast_frames, blank["last_conf"]])
 
     def close(self, ok: bool = True) -> None:
         self._f.flush()
@@ -259,9 +324,10 @@ def annotate(rgb: np.ndarray, rec: FrameRecord, fps: float | None = None) -> np.
         x1, y1, x2, y2 = (int(round(v)) for v in o.xyxy)
         col = palette(o.track_id, o.cls)
         cv2.rectangle(img, (x1, y1), (x2, y2), col, th if o.matched else 1, cv2.LINE_AA)
-        label = (f"#{o.track_id} " if o.track_id is not None else "") + f"{o.name} {o.conf:.2f}"
+        label = (f"#{o.track_id} " if o.track_id is not None else "") + o.name
+        label += f" {o.conf:.2f}" if o.matched else f" coast {o.coast_frames}"
         if o.distance_m is not None:
-            label += f" {o.distance_m:.2f} m"
+            label += f" {'' if o.matched else '~'}{o.distance_m:.2f} m"
         (tw, tht), _ = cv2.getTextSize(label, cv2.FONT_HERSHEY_SIMPLEX, scale, th)
         ty = y1 - 4 if y1 - tht - 6 > 0 else y2 + tht + 4
         cv2.rectangle(img, (x1, ty - tht - 3), (x1 + tw + 2, ty + 3), col, -1)

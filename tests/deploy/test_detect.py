@@ -8,9 +8,11 @@ import numpy as np
 import pytest
 
 from dsops.optics.camera import PROFILES
-from dsops.deploy.detect import DetectConfig, RecordWriter, detect_stream, open_source, read_records
+from dsops.deploy.detect import (DetectConfig, RecordWriter, RunCounts, annotate, detect_stream, open_source,
+                                 read_records)
 from dsops.deploy.metrics import mean_relative_error
 from dsops.deploy.runtime import Backend
+from dsops.deploy.simulate import with_second_boxes
 from dsops.inference import Detections
 from dsops.synth import SequenceConfig, SynthConfig, read_truth, render_dataset
 
@@ -20,18 +22,22 @@ NAMES = ["drone1", "drone2", "drone3", "drone"]
 
 class OracleBackend(Backend):
     """A test double standing in for a network: the rendered truth boxes plus detector-like noise, keyed by the
-    frame size + frame order, so the tracking/ranging/output path is tested without a trained model."""
+    frame size + frame order, so the tracking/ranging/output path is tested without a trained model. ``second``:
+    the chance of a second box on part of the drone (dsops.deploy.simulate.with_second_boxes); ``sent``: per frame
+    the number of drones it reported."""
     kind = "oracle"
 
-    def __init__(self, truth, noise=0.03, drop=0.1, seed=0):
+    def __init__(self, truth, noise=0.03, drop=0.1, seed=0, second=0.0):
         self.names, self.imgsz = NAMES, (320, 320)
         self.boxes = [[(o["cls_id"], o["xyxy"]) for o in r["objects"]] for r in truth["images"]]
         self.rng, self.noise, self.drop, self.i = np.random.default_rng(seed), noise, drop, 0
+        self.second, self.sent = second, []
 
     def detect(self, rgb, conf=0.25, iou=0.7, max_det=300):
         objs = self.boxes[self.i]
         self.i += 1
         keep = [(c, b) for c, b in objs if self.rng.random() >= self.drop]
+        self.sent.append(len(keep))
         if not keep:
             return Detections.empty()
         xyxy = []
@@ -41,8 +47,12 @@ class OracleBackend(Backend):
             cy = (y1 + y2) / 2 + self.rng.normal(0, self.noise * w)
             nw, nh = w * (1 + self.rng.normal(0, self.noise)), (y2 - y1) * (1 + self.rng.normal(0, self.noise))
             xyxy.append([cx - nw / 2, cy - nh / 2, cx + nw / 2, cy + nh / 2])
-        return Detections(np.array(xyxy, np.float32), np.full(len(keep), 0.9, np.float32),
-                          np.array([c for c, _ in keep], np.int64))
+        cls = [c for c, _ in keep]
+        if self.second:  # each box, then maybe a second box on part of it
+            groups = with_second_boxes(self.rng, list(np.array(xyxy)), self.second)
+            cls = [c for c, g in zip(cls, groups) for _ in g]
+            xyxy = [b for g in groups for b in g]
+        return Detections(np.array(xyxy, np.float32), np.full(len(xyxy), 0.9, np.float32), np.array(cls, np.int64))
 
 
 @pytest.fixture(scope="module")
@@ -77,6 +87,76 @@ def test_tracked_ranging_beats_raw_boxes(axial_clip):
     # the paper's random-walk size lags this 9 m/s recession a little; the size velocity removes the lag
     assert results["paper"] < results["raw"]
     assert results["size_velocity"] < 0.7 * results["raw"]
+
+
+def test_measured_objects_only_unless_coasting_is_asked_for(axial_clip, tmp_path):
+    # a detector that misses 20 % of frames and adds a part-of-the-drone box to 90 % of the others
+    truth = read_truth(axial_clip)
+    runs = {}
+    for coast in (False, True):
+        backend = OracleBackend(truth, drop=0.2, seed=3, second=0.9)
+        src = open_source(axial_clip / "images", fps=30.0)
+        runs[coast] = list(detect_stream(src.frames, backend, DetectConfig(camera=CAM, report_coasting=coast)))
+    seen = [n > 0 for n in backend.sent]
+    assert sum(seen) < 80
+    first = next(f for f in range(2, 90) if all(seen[f - 2:f + 1]))   # confirmed on the 3rd hit in a row
+    measured = [seen[f] and f >= first for f in range(90)]
+    coasting = [not seen[f] and f >= first for f in range(90)]           # no gap here is longer than max_misses
+    n_meas, n_coast = sum(measured), sum(coasting)
+    assert n_coast >= 5
+
+    # default: exactly one object in each frame the drone was detected (no second track), measured, none otherwise
+    recs = runs[False]
+    assert [len(r.objects) for r in recs] == [int(m) for m in measured]
+    assert [r.coasting for r in recs] == [int(c) for c in coasting]
+    objs = [o for r in recs for o in r.objects]
+    assert {o.track_id for o in objs} == {1}
+    assert all(o.matched and o.coast_frames == 0 and o.conf == pytest.approx(0.9) and o.last_conf is None
+               and o.distance_m > 0 and o.distance_note is None for o in objs)
+    counts = RunCounts()
+    for r in recs:
+        counts.add(r)
+    assert counts.to_dict() == {"frames": 90, "objects": n_meas, "measured": n_meas, "with_distance": n_meas,
+                                "coasting": n_coast, "coasting_reported": 0, "tracks": 1}
+    assert counts.line() == (f"90 frames: {n_meas} measured objects ({n_meas} with a distance), {n_coast} coasting "
+                             "predictions (not reported; --coast reports them), 1 track")
+
+    # --coast: the same measured objects, and the coasting tracks marked, their confidence kept apart
+    recs_c = runs[True]
+    assert [[o for o in r.objects if o.matched] for r in recs_c] == [list(r.objects) for r in recs]
+    coast = [(r.frame, o) for r in recs_c for o in r.objects if not o.matched]
+    assert [f for f, _ in coast] == [f for f in range(90) if coasting[f]]
+    for f, o in coast:
+        run = next(k for k in range(1, f + 1) if seen[f - k])           # frames since the last detection
+        assert (o.conf, o.last_conf, o.coast_frames, o.track_id) == (None, pytest.approx(0.9), run, 1)
+        assert o.distance_m > 0 and o.distance_note.startswith("predicted")
+    counts = RunCounts()
+    for r in recs_c:
+        counts.add(r)
+    f = coast[0][0]   # drawn: a thin box labelled with its coasting frames and a predicted (~) distance
+    assert annotate(np.zeros((270, 480, 3), np.uint8), recs_c[f]).shape == (270, 480, 3)
+    assert (counts.measured, counts.coasting, counts.coasting_reported) == (n_meas, n_coast, n_coast)
+    assert counts.line().endswith(f"{n_coast} coasting predictions (reported, matched: false), 1 track")
+
+    # written and read back: the schema holds coasting objects to conf null, measured ones to coast_frames 0
+    for fmt in ("jsonl", "csv"):
+        w = RecordWriter(tmp_path / f"c.{fmt}")
+        for r in recs_c:
+            w.write(r)
+        w.close()
+    rows = list(csv.DictReader(open(tmp_path / "c.csv")))
+    assert len(rows) == n_meas + n_coast
+    assert {(r["matched"], r["conf"], r["last_conf"]) for r in rows if r["coast_frames"] != "0"} == {("0", "", "0.9")}
+    docs = read_records(tmp_path / "c.jsonl")
+    assert sum(d["coasting"] for d in docs) == n_coast
+    bad = next(d for d in docs if any(not o["matched"] for o in d["objects"]))
+    from dsops.core.errors import UsageError
+    from dsops.core.schema import validate
+
+    for o in bad["objects"]:
+        o["conf"] = 0.9   # a frozen confidence presented as a measurement
+    with pytest.raises(UsageError):
+        validate(bad, "detections")
 
 
 def test_jsonl_and_csv_outputs(axial_clip, tmp_path):
@@ -139,10 +219,11 @@ def test_cli_detect_with_onnx(axial_clip, tiny_onnx, tmp_path, capsys):
     rc = main(["detect", str(axial_clip / "images"), "--model", str(tiny_onnx), "--camera", "synth",
                "--conf", "0.0", "--max-frames", "6", "--out", str(tmp_path / "d.jsonl"),
                "--save-images", str(tmp_path / "vis"), "--save-video", str(tmp_path / "vis.mp4"), "--n-init", "1",
-               "--tracker", str(tracker), "--refine", "--refine-fill", "0.25", "--json"])
+               "--tracker", str(tracker), "--refine", "--refine-fill", "0.25", "--coast", "--json"])
     assert rc == 0
     doc = json.loads(capsys.readouterr().out)
-    assert doc["frames"] == 6 and doc["backend"] == "onnx"
+    assert doc["frames"] == 6 and doc["backend"] == "onnx" and doc["config"]["report_coasting"] is True
+    assert doc["objects"] == doc["measured"] + doc["coasting_reported"] and doc["coasting_reported"] == doc["coasting"]
     tc = doc["config"]["tracker"]
     assert (tc["match"], tc["n_init"], tc["ekf"]["q_acc"], tc["ekf"]["size_velocity"]) == ("iou", 1, 3.0, True)
     assert (doc["config"]["refine"]["enabled"], doc["config"]["refine"]["fill"]) == (True, 0.25)
