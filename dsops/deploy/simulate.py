@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from dsops.optics.camera import PROFILES
-from dsops.synth.dataset import SequenceConfig, SynthConfig, render_clip
+from dsops.synth.dataset import SequenceConfig, SynthConfig, render_clip, render_crossing
 
 
 def flight_boxes(trajectory: str, d0: float, d1: float, frames: int = 60, fps: float = 30.0,
@@ -22,12 +22,12 @@ def flight_boxes(trajectory: str, d0: float, d1: float, frames: int = 60, fps: f
 
 
 def crossing_pass(frames: int = 90, near_m: float = 8.0, far_m: float = 11.0, camera: str = "synth-vga") -> np.ndarray:
-    """(frames, 2, 4) true boxes of two drone1 crossing on one image row: a lateral flight at ``near_m`` left to
-    right and one at ``far_m`` mirrored (right to left); mid-way the far drone's box lies inside the near one's."""
-    near = flight_boxes("lateral", near_m, near_m, frames, camera=camera)
-    far = flight_boxes("lateral", far_m, far_m, frames, camera=camera)
-    w = PROFILES[camera].width
-    return np.stack([near, np.stack([w - far[:, 2], far[:, 1], w - far[:, 0], far[:, 3]], 1)], 1)
+    """(frames, 2, 4) exact boxes of dsops.synth's crossing pass (``render_crossing``, pixels not drawn): two drone1
+    on one image row, the near one left to right, the far one right to left; mid-way the far box lies inside."""
+    seq = SequenceConfig(clips=1, frames=frames, trajectory="lateral", cls="drone1")
+    cfg = SynthConfig(camera=PROFILES[camera], pose="fixed", sequence=seq, seed=0)
+    return np.array([[o.box.xyxy for o in objs] for _, _, _, objs, _ in render_crossing(cfg, 0, near_m, far_m,
+                                                                                         draw=False)])
 
 
 def smooth_path(rng: np.random.Generator, frames: int, fps: float, width: int = 640, height: int = 480,

@@ -26,7 +26,7 @@ from dsops.core.types import Box
 from dsops.optics.camera import PROFILES, Camera, get_camera, save_camera
 from dsops.optics.classes import CLASSES, GENERIC_WIDTH_RANGE, CLASS_WIDTHS
 from dsops.synth import background as bgmod
-from dsops.synth.drones import model_for
+from dsops.synth.drones import DroneModel, model_for
 from dsops.synth.render import Pose, composite, finish, project
 
 TRUTH_KIND = "dsops.synth.truth"
@@ -262,39 +262,76 @@ def _trajectory(seq: SequenceConfig, cam: Camera, rng: np.random.Generator, widt
     return np.stack([u * Z / cam.focal_px, v * Z / cam.focal_px, Z], 1)
 
 
+@dataclass(frozen=True)
+class _Flyer:
+    """One drone of a clip: its model, path (frames, 3) in metres, starting pose, yaw rate (deg/s) and lighting."""
+    cls: str
+    model: DroneModel
+    path: np.ndarray
+    pose: Pose
+    yaw_rate: float
+    light: float
+
+
+def _flyer(cfg: SynthConfig, rng: np.random.Generator, seq: SequenceConfig) -> _Flyer:
+    model = model_for(seq.cls, rng)
+    path = _trajectory(seq, cfg.camera, rng, model.width_m)
+    pose = _sample_pose(cfg, rng)
+    yaw_rate = 0.0 if cfg.pose == "fixed" else float(rng.uniform(-30, 30))  # deg/s
+    return _Flyer(seq.cls, model, path, pose, yaw_rate, float(rng.uniform(0.85, 1.1)))
+
+
 def render_clip(cfg: SynthConfig, clip: int, *, draw: bool = True):
     """Yield (frame index, time s, uint8 RGB, objects, background kind) for one clip: static background, one
     moving drone. ``draw=False`` skips the pixels (image None) and yields the same truth, for truth-only work."""
-    seq = cfg.sequence
     rng = np.random.default_rng([cfg.seed, 1, clip])
-    cam = cfg.camera
     kind = cfg.backgrounds[int(rng.integers(len(cfg.backgrounds)))]
-    bg = bgmod.background(rng, cam.height, cam.width, kind)  # drawn even without pixels: same rng stream, same truth
-    model = model_for(seq.cls, rng)
-    path = _trajectory(seq, cam, rng, model.width_m)
-    base_pose = _sample_pose(cfg, rng)
-    yaw_rate = 0.0 if cfg.pose == "fixed" else float(rng.uniform(-30, 30))  # deg/s
-    light = float(rng.uniform(0.85, 1.1))
-    haze = _haze(rng, float(path[:, 2].mean()))
+    bg = bgmod.background(rng, cfg.camera.height, cfg.camera.width, kind)  # drawn even without pixels: same truth
+    drone = _flyer(cfg, rng, cfg.sequence)
+    yield from _fly(cfg, clip, bg, kind, [drone], _haze(rng, float(drone.path[:, 2].mean())), draw)
+
+
+def render_crossing(cfg: SynthConfig, clip: int, near_m: float, far_m: float, *, draw: bool = True):
+    """Like ``render_clip``, with two drones of ``cfg.sequence.cls`` crossing on one image row: one at ``near_m``
+    flying left to right, one at ``far_m`` right to left; mid-way the near one hides part of the far one. Objects
+    are listed near drone first in every frame (both stay in view)."""
+    if not 0 < near_m < far_m:
+        raise UsageError(f"a crossing needs 0 < near_m < far_m, got {near_m} and {far_m}")
+    rng = np.random.default_rng([cfg.seed, 3, clip])
+    kind = cfg.backgrounds[int(rng.integers(len(cfg.backgrounds)))]
+    bg = bgmod.background(rng, cfg.camera.height, cfg.camera.width, kind)
+    near = _flyer(cfg, rng, replace(cfg.sequence, trajectory="lateral", d0=near_m, d1=near_m))
+    far = _flyer(cfg, rng, replace(cfg.sequence, trajectory="lateral", d0=far_m, d1=far_m))
+    # mirrored (right to left) and moved onto the near drone's image row: same v = Y f / Z
+    far = replace(far, path=far.path * [-1.0, 0.0, 1.0] + [0.0, 1.0, 0.0] * near.path * (far_m / near_m))
+    yield from _fly(cfg, clip, bg, kind, [near, far], _haze(rng, (near_m + far_m) / 2), draw)
+
+
+def _fly(cfg: SynthConfig, clip: int, bg: np.ndarray, kind: str, drones: list[_Flyer], haze: float, draw: bool):
+    """The frames of a clip: the drones composited far to near on the static background; objects in ``drones``
+    order (those in view)."""
+    cam = cfg.camera
     blur_max = cfg.blur_max * 0.5  # a fixed camera: keep per-frame defocus mild
-    for f, pos in enumerate(path):
+    for f in range(len(drones[0].path)):
         frng = np.random.default_rng([cfg.seed, 2, clip, f])
-        t = f / seq.fps
-        pose = replace(base_pose, yaw_deg=(base_pose.yaw_deg + yaw_rate * t) % 360)
-        proj = project(model, pose, cam, tuple(pos), light)
-        if draw:
-            img = bg.copy()
-            composite(img, proj, haze, bg[cam.height // 2, cam.width // 2])
-        x1, y1, x2, y2 = proj.box
-        objs = []
-        if x2 > 0 and y2 > 0 and x1 < cam.width and y1 < cam.height:
-            o = _obj(seq.cls, model, pose, tuple(float(v) for v in pos), proj, cfg.classes)
-            inside = x1 >= 0 and y1 >= 0 and x2 <= cam.width and y2 <= cam.height
-            if not inside:
-                o = replace(o, box=replace(o.box.clipped(cam.width, cam.height), truncated=True))
-            objs.append(o)
+        t = f / cfg.sequence.fps
+        img = bg.copy() if draw else None
+        objs = {}
+        for k in sorted(range(len(drones)), key=lambda k: -drones[k].path[f, 2]):
+            d, pos = drones[k], drones[k].path[f]
+            pose = replace(d.pose, yaw_deg=(d.pose.yaw_deg + d.yaw_rate * t) % 360)
+            proj = project(d.model, pose, cam, tuple(pos), d.light)
+            if draw:
+                composite(img, proj, haze, bg[cam.height // 2, cam.width // 2])
+            x1, y1, x2, y2 = proj.box
+            if x2 > 0 and y2 > 0 and x1 < cam.width and y1 < cam.height:
+                o = _obj(d.cls, d.model, pose, tuple(float(v) for v in pos), proj, cfg.classes)
+                inside = x1 >= 0 and y1 >= 0 and x2 <= cam.width and y2 <= cam.height
+                if not inside:
+                    o = replace(o, box=replace(o.box.clipped(cam.width, cam.height), truncated=True))
+                objs[k] = o
         frame = finish(img, frng, blur_max=blur_max, noise_max=cfg.noise_max, motion_blur_p=0.0) if draw else None
-        yield f, t, frame, objs, kind
+        yield f, t, frame, [objs[k] for k in sorted(objs)], kind
 
 
 # --- writing -------------------------------------------------------------------------------------------------
