@@ -23,6 +23,7 @@ def _bindings() -> dict:
     """kind -> [(schema keys, dataclass or function their defaults live in)]."""
     from dsops.similarity.duplicates import DedupeConfig
     from dsops.curate.tags import apply_tags
+    from dsops.deploy.flights import FlightsConfig
     from dsops.evaluate.run import evaluate_weights
     from dsops.export.config import ExportConfig
     from dsops.ingest.ingest import IngestConfig, ingest
@@ -33,6 +34,7 @@ def _bindings() -> dict:
     from dsops.train.config import TrainConfig
 
     return {"augment": [], "curate": [(("threshold", "verify", "min_inliers"), DedupeConfig)],
+            "deploy_eval": [(None, FlightsConfig)],
             "evaluate": [(("split", "subset", "imgsz", "conf", "iou", "batch", "precision"), evaluate_weights)],
             "export": [(None, ExportConfig)], "ingest": [(("decode", "follow_links"), IngestConfig), (("decode",), ingest)],
             "split": [(None, SplitConfig)], "synth": [(None, SynthConfig)],

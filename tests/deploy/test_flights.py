@@ -1,0 +1,93 @@
+"""deploy_eval on rendered flights: the scores against truth (an oracle detector), the report schema, the stage."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from dsops.core.schema import validate
+from dsops.deploy.flights import FlightsConfig, evaluate_flights, flight_frames, plot_flights
+from dsops.deploy.runtime import Backend
+from dsops.deploy.simulate import with_second_boxes
+from dsops.inference import Detections
+
+NAMES = ["drone1", "drone2", "drone3", "drone"]
+
+
+class FlightOracle(Backend):
+    """The flights' true boxes (in the order evaluate_flights renders them) with 3 % noise, ``drop`` missed drones
+    and, with chance ``second``, a second box on part of a drone: a detector whose errors are known."""
+    kind = "oracle"
+
+    def __init__(self, cfg: FlightsConfig, drop=0.1, second=0.3, seed=0):
+        self.names, self.imgsz = NAMES, (320, 320)
+        self.truth = [[o.box.xyxy for o in objs] for name in ("axial", "crossing")
+                      for _, objs in flight_frames(cfg, name, draw=False)]
+        self.rng, self.drop, self.second, self.i = np.random.default_rng(seed), drop, second, 0
+
+    def detect(self, rgb, conf=0.25, iou=0.7, max_det=300):
+        boxes = []
+        for x1, y1, x2, y2 in self.truth[self.i]:
+            if self.rng.random() < self.drop:
+                continue
+            w, h = x2 - x1, y2 - y1
+            cx, cy = (x1 + x2) / 2 + self.rng.normal(0, 0.03 * w), (y1 + y2) / 2 + self.rng.normal(0, 0.03 * w)
+            nw, nh = w * (1 + self.rng.normal(0, 0.03)), h * (1 + self.rng.normal(0, 0.03))
+            boxes.append(np.array([cx - nw / 2, cy - nh / 2, cx + nw / 2, cy + nh / 2]))
+        self.i += 1
+        boxes = [b for group in with_second_boxes(self.rng, boxes, self.second) for b in group]
+        if not boxes:
+            return Detections.empty()
+        return Detections(np.array(boxes, np.float32), np.full(len(boxes), 0.9, np.float32),
+                          np.zeros(len(boxes), np.int64))
+
+
+def test_flights_scored_against_truth(tmp_path):
+    cfg = FlightsConfig(axial_m=(4.0, 24.0), axial_frames=45, crossing_frames=60)
+    rep = evaluate_flights(FlightOracle(cfg), cfg, model="oracle")
+    validate(rep, "deploy-eval")
+    axial, cross = rep["flights"]
+    assert (axial["frames"], axial["drones"], cross["frames"], cross["drones"]) == (45, 1, 60, 2)
+    assert axial["distance_m"] == pytest.approx([4.0, 24.0]) and cross["distance_m"] == pytest.approx([8.0, 11.0])
+    # one track per drone, no extra object for the part boxes, no switch where the drones cross
+    assert (axial["tracks"], cross["tracks"], cross["id_switches"]) == (1, 2, 0)
+    assert rep["overall"]["extra_per_true"] == 0
+    # found: every frame the oracle saw the drone, less the 2 frames before a track is confirmed (10 % missed)
+    for f in (axial, cross):
+        assert 0.8 <= f["detection_rate"] <= 0.93 and f["found"] + f["coasting"] <= f["true_objects"]
+    # 3 % box noise -> a few % range error; bands by true distance
+    r = rep["overall"]["range"]
+    assert r["mean_rel_error"] < 0.04 and r["n"] == axial["found"] + cross["found"]
+    assert [(b["from_m"], b["to_m"]) for b in r["bands"]] == [(0, 5), (5, 10), (10, 20), (20, 50)]
+    assert sum(b["n"] for b in r["bands"]) == r["n"]
+    assert {g["metric"]: g["met"] for g in rep["goals"]} == {"detection_rate": False, "extra_per_true": True,
+                                                            "id_switches": True, "range_mean_rel_error": True}
+    plot_flights(rep, tmp_path / "flights.png")
+    assert (tmp_path / "flights.png").stat().st_size > 10_000
+
+
+def test_deploy_eval_stage_with_an_exported_model(tmp_path):
+    """The stage on an export folder (an untrained ADG-YOLO at 128 px, a few frames): the plumbing, not accuracy."""
+    from dsops.deploy.flights import GOALS
+    from dsops.models import build_model, export_onnx
+    from dsops.pipeline.context import StageContext
+    from dsops.pipeline.registry import load_kind
+
+    export = tmp_path / "export"
+    export.mkdir()
+    export_onnx(build_model("adg-yolo", nc=4).eval(), export / "model-int8.onnx", imgsz=128, head="decoded",
+                names=NAMES)
+    kind = load_kind("deploy_eval")
+    params = {"axial_frames": 6, "crossing_frames": 6, "conf": 0.0}
+    validate(params, kind.params_schema)
+
+    outputs = {"report": tmp_path / "out" / "report.json", "plot": tmp_path / "out" / "flights.png"}
+    outputs["report"].parent.mkdir()
+    context = StageContext("deploy_eval", tmp_path, outputs, show_progress=False)
+    summary = kind.run(params, {"model": export}, outputs, context=context)
+    rep = json.loads(outputs["report"].read_text())
+    validate(rep, "deploy-eval")
+    assert rep["model"] == summary["model"] == "model-int8.onnx" and rep["backend"] == "onnx"
+    assert [f["frames"] for f in rep["flights"]] == [6, 6] and summary["goals"] == len(GOALS)
+    assert outputs["plot"].is_file()
