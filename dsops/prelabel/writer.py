@@ -156,7 +156,10 @@ def prelabel(images: str | os.PathLike, model: str | os.PathLike, fmt: str, out_
                 model_label = names[int(c)]
                 label = mapped[model_label]
                 corners = labelimg_corners(xyxy, W, H)
-                if label is None or corners is None:
+                # two detections can round (or clip to the frame) to the same corners: write that box once, as
+                # ingest would drop the copy (box-duplicate) and the file would say less than the sidecar
+                if label is None or corners is None or any(r["label"] == label and r["xyxy"] == list(corners)
+                                                           for r in records):
                     continue
                 boxes.append(Box(classes.index(label), *corners))
                 rec = {"label": label, "xyxy": list(corners), "model_xyxy": [round(float(v), 3) for v in xyxy],

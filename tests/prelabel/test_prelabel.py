@@ -279,3 +279,23 @@ def test_unreadable_images_are_skipped_with_their_reason(tmp_path):
     reasons = {Path(k["image"]).name: k["reason"] for k in s["skipped"]}
     assert reasons["z.png"].startswith("link-dangling") and reasons["y.jpg"] == "image does not decode"
     assert len(s["written"]) == len(imgs)
+
+
+class FrameFillingBackend(FakeBackend):
+    """An untrained model's guesses: two boxes of one class past every edge, which both clip to the whole frame."""
+
+    def detect(self, rgb, conf=0.25, iou=0.7, max_det=300):
+        a = np.array([[-30.0, -20.0, W + 25.0, H + 40.0], [-5.0, -60.0, W + 70.0, H + 2.0]], np.float32)
+        return Detections(a, np.array([0.4, 0.3], np.float32), np.array([0, 0], np.int64))
+
+
+def test_boxes_that_round_to_the_same_corners_are_written_once(tmp_path):
+    _images(tmp_path / "images")
+    model = tmp_path / "m.onnx"
+    model.write_bytes(b"x")
+    s = prelabel(tmp_path / "images", model, "voc", tmp_path / "out", conf=0.0, backend=FrameFillingBackend())
+    assert s["boxes"] == len(s["written"])        # one whole-frame box per image, not two
+    m, report = ingest([SourceSpec(path=str(tmp_path / "out"), format="voc", images=str(tmp_path / "images"))],
+                       name="t", progress=False)
+    assert sum(len(x.boxes) for x in m.samples) == s["boxes"]
+    assert not [f for f in report.findings if "box-duplicate" in str(f)]
