@@ -74,13 +74,13 @@ stages:
 
   train:
     kind: train
-    description: ADG-YOLO on the split's train part, validated on val each 10 epochs; bf16 + channels_last on AMX CPUs
+    description: ADG-YOLO on the split's train part, validated on val each 10 epochs; bf16 on AMX CPUs, else fp32
     inputs:
       manifest: split.manifest
     params:                    # schemas/train-config.schema.json (defaults: the paper's recipe)
       model: adg-yolo
       imgsz: 320
-      epochs: 30
+      epochs: 20               # optimizer auto -> AdamW for these 360 steps: past SGD's 30-epoch mAP in 20 (README)
       batch: 16
       nbs: 16                  # no gradient accumulation: more steps for a short schedule
       close_mosaic: 5
@@ -114,3 +114,16 @@ stages:
       max_map50_drop: 1.0      # the run fails if INT8 loses > 1 mAP50 point and the loss's 95 % interval excludes 0
     outputs:
       export: export
+
+  deploy_eval:
+    kind: deploy_eval
+    description: the deployed system on rendered flights with exact truth - detect + EKF track + range with the INT8 model
+    inputs:
+      model: export.export     # model_file: model-int8.onnx (ONNX Runtime INT8)
+    params:                    # schemas/stage-deploy-eval.schema.json
+      # drone1 through the 4 mm lens: 142 px at 6 m, 21 px at 40 m, inside the 20-150 px the model trained on
+      axial_m: [6.0, 40.0]
+      crossing_m: [8.0, 11.0]  # two drones crossing, 107 and 78 px
+    outputs:
+      report: deploy_eval/report.json
+      plot: deploy_eval/flights.png

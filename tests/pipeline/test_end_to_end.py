@@ -1,5 +1,6 @@
 """Every stage of the quickstart pipeline, end to end, through `dsops run`: synth -> ingest -> validate -> split ->
-curate -> train -> evaluate -> export (ONNX FP32, ORT INT8, RKNN INT8), with the INT8 gate on.
+curate -> train -> evaluate -> export (ONNX FP32, ORT INT8, RKNN INT8), with the INT8 gate on -> deploy_eval (the INT8
+model flown past rendered drones).
 
 The real pipelines/quickstart.yaml, shrunk so that it runs in a few minutes on 2 CPU cores: 160 frames of one drone
 type at 320x240, ADG-YOLO at 160 px for 40 epochs (AdamW, no mosaic). The model it trains is weak but real, and the
@@ -14,11 +15,12 @@ import yaml
 
 from .pipeline_toys import HERE
 from dsops.cli import main
+from dsops.core.schema import validate
 
 pytestmark = pytest.mark.slow
 
 QUICKSTART = HERE.parents[1] / "pipelines" / "quickstart.yaml"
-STAGES = ["synth", "ingest", "validate", "split", "curate", "train", "evaluate", "export"]
+STAGES = ["synth", "ingest", "validate", "split", "curate", "train", "evaluate", "export", "deploy_eval"]
 
 
 def small_quickstart(tmp_path, rknn_python):
@@ -33,6 +35,7 @@ def small_quickstart(tmp_path, rknn_python):
                                  close_mosaic=0, warmup_epochs=1, val_interval=1000, workers=0, plots=False)
     st["export"]["params"].update(imgsz=160, rknn={"python": str(rknn_python)})
     assert st["export"]["params"]["max_map50_drop"] == 1.0  # the quickstart's real gate, not a relaxed one
+    st["deploy_eval"]["params"].update(axial_frames=20, crossing_frames=20)
     path = tmp_path / "pipelines" / "quickstart.yaml"
     path.parent.mkdir()
     path.write_text(yaml.safe_dump(doc, sort_keys=False))
@@ -64,6 +67,11 @@ def test_every_stage_runs_and_the_int8_models_pass_the_real_gate(tmp_path, rknn_
     assert exp["quantization"]["rknn"]["keep_float"] == "head"
     card = (work / "export" / "MODEL_CARD.md").read_text()
     assert "95 % interval" in card and "Kept in float16" in card
+
+    flights = json.loads((work / "deploy_eval" / "report.json").read_text())
+    validate(flights, "deploy-eval")
+    assert [f["frames"] for f in flights["flights"]] == [20, 20] and flights["model"] == "model-int8.onnx"
+    assert (work / "deploy_eval" / "flights.png").stat().st_size > 0
 
     code = main(["run", str(path), "--workdir", str(work), "--json"])
     again = json.loads(capsys.readouterr().out)
