@@ -13,10 +13,10 @@ from torch import nn
 from dsops.train.config import TrainConfig
 
 
-# optimizer: auto. Below this many optimizer steps AdamW, above it SGD (Ultralytics' rule and threshold). Measured:
-# DroneNet 400 / 100 images, imgsz 320, 10 epochs (70 steps) on a 2-core AMD EPYC: SGD lr 0.01 reached val mAP50
-# 0.273, AdamW at the fitted lr 0.646 (README, "optimizer: auto"). The paper's 500 epochs over 2363 images (18500
-# steps at nbs 64) stay on SGD, so the default reproduces its recipe.
+# optimizer: auto. Below this many optimizer steps AdamW, above it SGD (Ultralytics' rule and threshold). Measured
+# (benchmarks/train.py, DroneNet 400 / 100 images, imgsz 320, 10 epochs = 70 steps, 2-core AMD EPYC, fp32): SGD at
+# lr 0.01 reached val mAP50 0.285, AdamW at the fitted lr 0.541 (README, "optimizer: auto"). The paper's 500
+# epochs over 2363 images (18500 steps at nbs 64) stay on SGD, so the default reproduces its recipe.
 AUTO_SGD_ABOVE_STEPS = 10_000
 AUTO_ADAMW_MOMENTUM = 0.9
 
