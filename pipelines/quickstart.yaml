@@ -80,7 +80,7 @@ stages:
     params:                    # schemas/train-config.schema.json (defaults: the paper's recipe)
       model: adg-yolo
       imgsz: 320
-      epochs: 20               # optimizer auto -> AdamW for these 360 steps: past SGD's 30-epoch mAP in 20 (README)
+      epochs: 30               # optimizer auto -> AdamW for these 540 steps (README)
       batch: 16
       nbs: 16                  # no gradient accumulation: more steps for a short schedule
       close_mosaic: 5

@@ -2,11 +2,14 @@
 simulator agrees with FP32 per output, and the calibration list is 20 validation images reproducible from the seed."""
 import json
 
+import numpy as np
 import pytest
 
 from dsops.cli import main
+from dsops.core.io import sha256_file
 from dsops.core.manifest import Manifest
 from dsops.core.schema import validate
+from dsops.core.types import Source
 from dsops.export import calibration
 from dsops.export.config import CalibConfig
 
@@ -77,3 +80,37 @@ def test_the_gate_and_interval_are_in_the_table_the_json_and_the_card(exported):
     card = (out / "MODEL_CARD.md").read_text()
     assert "| 95 % interval |" in card and "Rule: an INT8 model fails" in card
     assert "Kept in float32" in card and "Kept in float16" in card
+
+
+def test_a_calibration_that_crushes_the_scores_fails_the_gate(trained_run, rknn_py, tmp_path):
+    """Calibrated on black frames with the head quantized too (--*-keep-float none), the class logits' range is
+    that of frames with nothing in them: a real drone's logit clips to it and its score collapses. ORT INT8 loses
+    ~38 mAP50 points on this model and the gate must fail the export for it.
+
+    Measured on the same model: RKNN's quantizer keeps its mAP50 even so (min cosine 0.82), and with the default
+    recipe (head in float) the black calibration costs ORT no mAP50 either: the activation ranges of constant
+    frames come from BatchNorm's biases more than from the image."""
+    import cv2
+
+    run, manifest_path, imgsz = trained_run
+    m = Manifest.read(manifest_path)
+    dark = tmp_path / "dark"
+    dark.mkdir()
+    samples = []
+    for i, s in enumerate(m.samples):
+        if s.split != "val":
+            samples.append(s)
+            continue
+        name = f"dark_{i:03d}.png"
+        cv2.imwrite(str(dark / name), np.zeros((s.height, s.width, 3), np.uint8))
+        samples.append(s.replace(image=name, source="dark", sha256=sha256_file(dark / name), annotation=None))
+    crushed = tmp_path / "crushed.jsonl"
+    Manifest(m.name, m.classes, [*m.sources, Source("dark", str(dark), "yolo")], samples).write(crushed)
+    out = tmp_path / "exp"
+    rc = main(["export", "int8", str(run), "--manifest", str(crushed), "-o", str(out), "--imgsz", str(imgsz),
+               "--rknn-python", str(rknn_py), "--ort-keep-float", "none", "--rknn-keep-float", "none"])
+    doc = json.loads((out / "export.json").read_text())
+    assert rc == 1 and not doc["gate"]["passed"], doc["results"]
+    assert len(doc["gate"]["failures"]) == 1 and doc["gate"]["failures"][0].startswith("ONNX INT8")
+    ort = next(r for r in doc["results"] if r["backend"].startswith("ONNX INT8"))
+    assert ort["d_mAP50"] < -10 and ort["d_mAP50_ci"][1] < 0
