@@ -24,28 +24,18 @@ def main() -> int:
     ap.add_argument("--worst", type=int, default=15, help="how many of the worst tensors to list")
     args = ap.parse_args()
 
-    from onnxruntime.quantization import CalibrationDataReader
     from onnxruntime.quantization import qdq_loss_debug as dbg
     from onnxruntime.quantization.shape_inference import quant_pre_process
 
     from dsops.core.manifest import Manifest
     from dsops.export.inputs import prepare
+    from dsops.export.ort_int8 import calibration_reader
 
     doc = json.loads((args.export / "export.json").read_text())
     manifest = Manifest.read(doc["dataset"]["manifest"])
     keys = doc["evaluation"]["cosine_images"][:args.images]
     samples = [s for s in manifest.samples if s.key in set(keys)]
     imgsz = doc["config"]["imgsz"]
-
-    class Reader(CalibrationDataReader):
-        def __init__(self, images, name):
-            self.images, self.name, self.i = images, name, 0
-
-        def get_next(self):
-            if self.i >= len(self.images):
-                return None
-            self.i += 1
-            return {self.name: self.images[self.i - 1].load_float()}
 
     with tempfile.TemporaryDirectory(prefix="dsops-int8-layers-") as tmp:
         tmp = Path(tmp)
@@ -56,8 +46,9 @@ def main() -> int:
         dbg.modify_model_output_intermediate_tensors(str(prep), str(fa))
         dbg.modify_model_output_intermediate_tensors(str(args.export / "model-int8.onnx"), str(qa))
         name = "images"
-        f_act = dbg.collect_activations(str(fa), Reader(images, name), execution_providers=["CPUExecutionProvider"])
-        q_act = dbg.collect_activations(str(qa), Reader(images, name), execution_providers=["CPUExecutionProvider"])
+        cpu = ["CPUExecutionProvider"]
+        f_act = dbg.collect_activations(str(fa), calibration_reader(name, images), execution_providers=cpu)
+        q_act = dbg.collect_activations(str(qa), calibration_reader(name, images), execution_providers=cpu)
         match = dbg.create_activation_matching(q_act, f_act)
         err = dbg.compute_activation_error(match)
     sqnr = {k: v["xmodel_err"] for k, v in err.items() if "xmodel_err" in v}

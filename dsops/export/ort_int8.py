@@ -36,7 +36,7 @@ def session(path: Path, threads: int | None = None):
 
 
 class _Reader:
-    """CalibrationDataReader over prepared uint8 arrays (the same files the RKNN toolkit calibrates on)."""
+    """Feeds prepared uint8 arrays (the same files the RKNN toolkit calibrates on) to ORT, one per get_next()."""
 
     def __init__(self, input_name: str, images: list[PreparedImage]):
         self.input_name, self.images, self.i = input_name, images, 0
@@ -51,10 +51,17 @@ class _Reader:
         self.i = 0
 
 
+def calibration_reader(input_name: str, images: list[PreparedImage]):
+    """An onnxruntime CalibrationDataReader over ``images`` (onnxruntime is imported only when one is made)."""
+    from onnxruntime.quantization import CalibrationDataReader
+
+    return type("CalibReader", (_Reader, CalibrationDataReader), {})(input_name, images)
+
+
 def quantize(fp32: Path, out: Path, calib: list[PreparedImage], cfg: OrtConfig) -> dict:
     """FP32 ONNX -> INT8 QDQ ONNX at ``out``; returns the settings used (recorded in the export manifest)."""
     import onnx
-    from onnxruntime.quantization import CalibrationDataReader, CalibrationMethod, QuantFormat, QuantType, quantize_static
+    from onnxruntime.quantization import CalibrationMethod, QuantFormat, QuantType, quantize_static
     from onnxruntime.quantization.shape_inference import quant_pre_process
 
     opset = max((o.version for o in onnx.load(str(fp32), load_external_data=False).opset_import
@@ -62,7 +69,6 @@ def quantize(fp32: Path, out: Path, calib: list[PreparedImage], cfg: OrtConfig) 
     if opset < 13:
         raise DataError(f"the FP32 model has opset {opset}; per-channel QDQ needs >= 13", file=str(fp32),
                         fix="re-export with `dsops export onnx --opset 19`")
-    reader_cls = type("CalibReader", (_Reader, CalibrationDataReader), {})
     method_extra = {"CalibPercentile": cfg.percentile} if cfg.calibration == "percentile" else {}
     input_name = session(fp32).get_inputs()[0].name
     method = {"minmax": CalibrationMethod.MinMax, "percentile": CalibrationMethod.Percentile,
@@ -80,7 +86,7 @@ def quantize(fp32: Path, out: Path, calib: list[PreparedImage], cfg: OrtConfig) 
             # the convolution's output stays float too: it is the SiLU's input, rounded only after the SiLU
             extra["OpTypesToExcludeOutputQuantization"] = ["Conv"]
         try:
-            quantize_static(str(prep), str(out), reader_cls(input_name, calib), quant_format=QuantFormat.QDQ,
+            quantize_static(str(prep), str(out), calibration_reader(input_name, calib), quant_format=QuantFormat.QDQ,
                             per_channel=True, activation_type=QuantType.QUInt8, weight_type=QuantType.QInt8,
                             calibrate_method=method, extra_options=extra, nodes_to_exclude=kept,
                             calibration_providers=["CPUExecutionProvider"])

@@ -28,7 +28,8 @@ PROBE_MARGIN = 0.05  # channels_last must win by 5 %: below that the choice woul
 
 
 def cache_file() -> Path:
-    root = os.environ.get("DSOPS_CACHE_DIR") or Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "dsops"
+    xdg = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+    root = os.environ.get("DSOPS_CACHE_DIR") or xdg / "dsops"
     return Path(root) / "layout.json"
 
 
