@@ -125,14 +125,24 @@ def shutdown(session, seconds: float = SHUTDOWN_S) -> None:
         session.close()
         fiftyone_db.disconnect()
 
+    def leave() -> None:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(0)  # not sys.exit: FiftyOne's exit handlers would wait for the same services again
+
     worker = threading.Thread(target=stop, name="dsops-view-shutdown", daemon=True)
     worker.start()
     worker.join(seconds)
     if worker.is_alive():
         print(f"dsops view: the App server and database are still stopping after {seconds:.0f} s; they finish "
               "in the background", file=sys.stderr, flush=True)
-        sys.stdout.flush()
-        os._exit(0)  # not sys.exit: FiftyOne's exit handlers would wait for the same services again
+        leave()
+    # Stopped in time, but the interpreter's exit still joins FiftyOne's non-daemon threads and runs its exit
+    # handlers, which wait without a limit too (a full test suite's load made `dsops view` hang there past 30 s):
+    # past the same limit again, exit anyway.
+    watchdog = threading.Timer(seconds, leave)
+    watchdog.daemon = True
+    watchdog.start()
 
 
 def _check_port_free(address: str, port: int) -> None:

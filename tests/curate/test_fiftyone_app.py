@@ -128,7 +128,12 @@ def stop_view(view: subprocess.Popen, dataset: str) -> None:
     try:
         # communicate, not wait: the test stopped reading at "App: ", and the server's request log since then can
         # fill the pipe, where the view would block on its next write and never exit
-        out, _ = view.communicate(timeout=30)  # the shutdown gives up after 5 s (dsops.commands.view.shutdown)
+        try:
+            out, _ = view.communicate(timeout=30)  # the shutdown gives up after 5 s (dsops.commands.view.shutdown)
+        except subprocess.TimeoutExpired:
+            view.kill()
+            out, _ = view.communicate()
+            raise AssertionError("dsops view did not exit within 30 s of Ctrl+C; its output:\n" + out[-6000:])
         assert view.returncode == 0, out[-4000:]
     finally:
         view.kill() if view.poll() is None else None

@@ -5,7 +5,7 @@ import textwrap
 import time
 
 SCRIPT = textwrap.dedent("""
-    import sys, time
+    import sys, threading, time
     from dsops.commands import view
     from dsops.curate import fiftyone_db
 
@@ -15,14 +15,17 @@ SCRIPT = textwrap.dedent("""
         def close(self):
             time.sleep(float(sys.argv[1]))   # FiftyOne waiting for a service process that takes its time
 
+    if len(sys.argv) > 2:   # a thread the interpreter's exit waits for (FiftyOne leaves such threads behind)
+        threading.Thread(target=time.sleep, args=(float(sys.argv[2]),), name="left-behind").start()
     view.shutdown(Session(), seconds=1.0)
     print("returned", flush=True)
 """)
 
 
-def _run(close_s: float):
+def _run(close_s: float, *left_behind_s: float):
     t = time.monotonic()
-    p = subprocess.run([sys.executable, "-c", SCRIPT, str(close_s)], capture_output=True, text=True, timeout=120)
+    p = subprocess.run([sys.executable, "-c", SCRIPT, str(close_s), *map(str, left_behind_s)], capture_output=True,
+                       text=True, timeout=120)
     return p, time.monotonic() - t
 
 
@@ -36,3 +39,9 @@ def test_a_slow_shutdown_is_cut_at_its_limit_and_still_exits_0():
 def test_a_quick_shutdown_returns_normally():
     p, _ = _run(0)
     assert p.returncode == 0 and "returned" in p.stdout and "still stopping" not in p.stderr
+
+
+def test_an_exit_held_up_after_a_quick_shutdown_is_cut_too():
+    p, seconds = _run(0, 60)
+    assert p.returncode == 0 and "returned" in p.stdout, p.stderr
+    assert seconds < 20  # not the 60 s the left-behind thread would hold the interpreter's exit
