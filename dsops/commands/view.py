@@ -98,6 +98,7 @@ def run(args) -> int:
     # the last line (or the JSON document) means "the App answers now"; scripts and tests wait for it
     emit(args, doc, f"App: {url}  (Ctrl+C to stop)")
     sys.stdout.flush()
+    _stop_on_signals()
     try:
         session.wait(-1)
     except KeyboardInterrupt:
@@ -108,6 +109,19 @@ def run(args) -> int:
 
 
 SHUTDOWN_S = 5.0
+
+
+def _stop_on_signals() -> None:
+    """Ctrl+C (SIGINT) and a service manager's SIGTERM end the App. Set here, not left to Python: a shell that
+    starts a job in the background (`cmd &`, nohup, CI runners) hands it SIGINT ignored, and Python then never
+    raises KeyboardInterrupt, so `dsops view` (and the test that stops it so) waited forever."""
+    import signal
+
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, interrupt)
 
 
 def shutdown(session, seconds: float = SHUTDOWN_S) -> None:

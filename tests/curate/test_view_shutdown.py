@@ -1,8 +1,11 @@
 """Ctrl+C ends `dsops view` within a few seconds even when FiftyOne's services are slow to stop."""
+import signal
 import subprocess
 import sys
 import textwrap
 import time
+
+import pytest
 
 SCRIPT = textwrap.dedent("""
     import sys, threading, time
@@ -45,3 +48,28 @@ def test_an_exit_held_up_after_a_quick_shutdown_is_cut_too():
     p, seconds = _run(0, 60)
     assert p.returncode == 0 and "returned" in p.stdout, p.stderr
     assert seconds < 20  # not the 60 s the left-behind thread would hold the interpreter's exit
+
+
+STOPS = textwrap.dedent("""
+    import time
+    from dsops.commands import view
+
+    view._stop_on_signals()
+    try:
+        print("waiting", flush=True)
+        time.sleep(60)
+    except KeyboardInterrupt:
+        print("interrupted", flush=True)
+""")
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_ctrl_c_and_sigterm_stop_it_even_when_started_with_sigint_ignored(sig):
+    # a background job (`cmd &`, nohup, a CI runner) starts with SIGINT ignored, and Python then raises no
+    # KeyboardInterrupt for it: `dsops view` stopped by Ctrl+C / SIGINT would wait forever
+    p = subprocess.Popen([sys.executable, "-c", STOPS], stdout=subprocess.PIPE, text=True,
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
+    assert p.stdout.readline().strip() == "waiting"
+    p.send_signal(sig)
+    out, _ = p.communicate(timeout=20)
+    assert "interrupted" in out and p.returncode == 0
