@@ -262,7 +262,7 @@ def run(args) -> int:
 
 
 def _device(name: str):
-    from dsops.train.trainer import resolve_device
+    from dsops.core.device import resolve_device
 
     device = resolve_device(name)
     return device if device.type != "cuda" or device.index is not None else resolve_device("cuda:0")
@@ -275,7 +275,7 @@ def _device_name(device) -> str:
 
 
 def _precision(device) -> str:
-    from dsops.train.trainer import resolve_precision
+    from dsops.core.device import resolve_precision
 
     return resolve_precision("auto", device)
 
@@ -342,7 +342,7 @@ def train_ultralytics(args, manifest, mpath: Path, data: Path, device) -> dict:
     from ultralytics.engine import trainer as ul_trainer
 
     from dsops.models import build_model, reference_yaml
-    from dsops.train.checkpoint import save_checkpoint
+    from dsops.models.checkpoint import save_checkpoint
     from dsops.train.config import TrainConfig
 
     ul_trainer.check_amp = lambda model: True  # its AMP self-check downloads yolo weights (see the module docstring)

@@ -42,13 +42,12 @@ def main(argv=None) -> int:
 
     import torch
 
-    from dsops.deploy.runtime import load_backend
+    from dsops.inference import load_backend, model_file
     from dsops.ingest.classmap import ClassMap
     from dsops.prelabel.measure import load_dataset, measure, table
-    from dsops.prelabel.writer import resolve_model
 
     torch.set_num_threads(a.threads)
-    weights = resolve_model(a.model)
+    weights = model_file(a.model)
     kwargs = {"threads": a.threads} if weights.suffix == ".onnx" else {}
     backend = load_backend(weights, a.imgsz, **kwargs)
     dcm = ClassMap.load(a.dataset_class_map) if a.dataset_class_map else None

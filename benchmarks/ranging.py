@@ -136,7 +136,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     backend = None
     if args.model:
-        from dsops.deploy.runtime import load_backend
+        from dsops.inference import load_backend
 
         backend = load_backend(args.model, args.imgsz)
     zoom = RefineConfig(enabled=True, fill=args.refine_fill, max_zoom=args.refine_max_zoom) if args.refine else None

@@ -160,7 +160,7 @@ def main(argv=None) -> int:
             print(f"  {qa:4g} {rp:5.2f} -> {np.mean([f.rms_px / r.rms_px for r, f in res]):.3f} "
                   f"{np.mean([f.jitter_px / r.jitter_px for r, f in res]):.3f}")
     if args.model:
-        from dsops.deploy.runtime import load_backend
+        from dsops.inference import load_backend
 
         backend = load_backend(args.model)
         for name, cfg in variants.items():

@@ -86,7 +86,7 @@ def run(args) -> int:
     from dsops.optics.camera import get_camera
     from dsops.deploy.detect import DetectConfig, RecordWriter, RunCounts, annotate, detect_stream, open_source
     from dsops.deploy.refine import RefineConfig
-    from dsops.deploy.runtime import load_backend
+    from dsops.inference import load_backend
     from dsops.deploy.tracker import TrackerConfig
 
     camera = get_camera(args.camera) if args.camera else None

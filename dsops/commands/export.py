@@ -94,11 +94,11 @@ def run(args) -> int:
 
 
 def _run_onnx(args) -> int:
-    from dsops.export.int8 import resolve_weights
+    from dsops.inference import resolve_weights
     from dsops.models import export_onnx
-    from dsops.train.checkpoint import load_model
+    from dsops.models.checkpoint import load_model
 
-    weights, _ = resolve_weights(args.weights)
+    weights = resolve_weights(args.weights).weights
     model, meta = load_model(weights)
     path = export_onnx(model, args.output, args.imgsz, head=args.head, opset=args.opset, names=meta.get("names"))
     size = path.stat().st_size

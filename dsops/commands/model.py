@@ -71,7 +71,7 @@ def _load(name: str, nc: int, scale: str | None):
     from dsops.models import build_model
 
     if name.endswith(".pt") or Path(name).is_file():
-        from dsops.train.checkpoint import load_model
+        from dsops.models.checkpoint import load_model
 
         model, _meta = load_model(name)
         return model

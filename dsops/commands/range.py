@@ -80,7 +80,7 @@ def _measurements(rows, base, model, imgsz=None):
         if model is None:
             raise UsageError(f"row {i + 1} gives an image, not width_px", fix="pass --model to detect the drone")
         if backend is None:
-            from dsops.deploy.runtime import load_backend
+            from dsops.inference import load_backend
 
             backend = load_backend(model, imgsz)
         from dsops.core.image import read_image

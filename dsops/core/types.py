@@ -24,7 +24,7 @@ class Box:
     y2: float
     difficult: bool = False
     truncated: bool = False
-    # Where the box came from, set on re-ingest of pre-labelled files (dsops.prelabel.review): "human" (drawn by
+    # Where the box came from, set on re-ingest of pre-labelled files (dsops.ingest.origins): "human" (drawn by
     # a person), "model" (written by `dsops prelabel`, unchanged; ``reviewed`` when a person saved or verified its
     # file, i.e. accepted it) or "model-edited" (a model box a person moved, resized or relabelled). ``score``:
     # the model's confidence for model boxes. None / unset for data that never went through pre-labelling.

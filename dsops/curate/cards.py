@@ -203,7 +203,7 @@ def render_card(manifest: Manifest, *, meta: dict | None = None, split_report: d
 
 def _origin_section(manifest: Manifest) -> list[str]:
     """Who drew the boxes, when some were pre-labelled by a model (`dsops prelabel`, re-ingested)."""
-    from dsops.prelabel.review import ORIGIN_COLUMNS, origin_counts
+    from dsops.ingest.origins import ORIGIN_COLUMNS, origin_counts
 
     rows = origin_counts(manifest.samples)
     if rows is None:

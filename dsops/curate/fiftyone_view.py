@@ -31,12 +31,12 @@ from dsops.core.manifest import Manifest
 from dsops.core.types import Box, Sample
 from dsops.curate import fiftyone_db
 from dsops.curate.predictions import Predictions
-from dsops.prelabel.review import TAG_UNREVIEWED, certainty
+from dsops.ingest.origins import TAG_UNREVIEWED, certainty
 
 GT_FIELD = "ground_truth"
 ISSUE_PREFIX = "issue:"
 INFO_KEY = "dsops"  # dataset.info[INFO_KEY] = {"manifest": name, "manifest_version": ..., ...}
-PRELABEL_FIELD = "prelabel_certainty"   # lowest model-box score of a pre-labelled image (dsops.prelabel.review)
+PRELABEL_FIELD = "prelabel_certainty"   # lowest model-box score of a pre-labelled image (dsops.ingest.origins)
 REVIEW_VIEW = "prelabel-review"         # saved view: unreviewed pre-labelled images, least certain first
 
 

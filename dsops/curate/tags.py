@@ -18,7 +18,7 @@ from dsops.core.io import atomic_write_json
 from dsops.core.manifest import Manifest
 from dsops.curate import fiftyone_db
 from dsops.curate.fiftyone_view import INFO_KEY, ISSUE_PREFIX
-from dsops.prelabel.review import accept_reviewed_tag
+from dsops.ingest.origins import accept_reviewed_tag
 
 EXCLUDE = "exclude"
 SNAPSHOT_KIND = "dsops.tags"

@@ -23,7 +23,7 @@ import numpy as np
 from dsops.core.errors import UsageError
 from dsops.deploy.detect import DetectConfig, Frame, detect_stream
 from dsops.deploy.metrics import id_switches, match_truth
-from dsops.deploy.runtime import Backend
+from dsops.inference import Backend
 from dsops.deploy.tracker import TrackerConfig
 from dsops.optics.camera import get_camera
 from dsops.synth.dataset import SequenceConfig, SynthConfig, render_clip, render_crossing

@@ -50,7 +50,7 @@ def match_truth(truth_xyxy: np.ndarray, est_xyxy: np.ndarray, iou_min: float = 0
     """Optimal one-to-one (truth index, estimate index) pairs with IoU >= iou_min."""
     from scipy.optimize import linear_sum_assignment
 
-    from dsops.inference import box_iou
+    from dsops.core.geometry import box_iou
 
     if not len(truth_xyxy) or not len(est_xyxy):
         return []

@@ -18,7 +18,8 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from dsops.core.errors import UsageError
-from dsops.inference import Detections, box_iou
+from dsops.core.geometry import box_iou
+from dsops.inference import Detections
 
 
 @dataclass(frozen=True)

@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from dsops.deploy.ekf import BoxEKF, EKFConfig, xyxy_to_z
-from dsops.inference import box_iou, box_overlap
+from dsops.core.geometry import box_iou, box_overlap
 
 CHI2_4DOF = {0.95: 9.488, 0.99: 13.277, 0.999: 18.467}
 _BIG = 1e9

@@ -1,5 +1,4 @@
 """Evaluation: predictions through the deployment path, scored with the COCO protocol (faster-coco-eval)."""
 from dsops.evaluate.metrics import evaluate, fitness
-from dsops.evaluate.predict import TorchBackend, predict
 
-__all__ = ["evaluate", "fitness", "predict", "TorchBackend"]
+__all__ = ["evaluate", "fitness"]

@@ -13,7 +13,8 @@ import io
 import numpy as np
 
 from dsops.core.types import Sample
-from dsops.inference import Detections, box_iou
+from dsops.core.geometry import box_iou
+from dsops.inference import Detections
 
 CONF_GRID = np.linspace(0, 1, 1001)
 

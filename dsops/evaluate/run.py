@@ -12,21 +12,8 @@ from dsops.core.errors import UsageError
 from dsops.core.io import atomic_open, atomic_write_json, atomic_write_text
 from dsops.core.manifest import Manifest
 from dsops.evaluate.metrics import evaluate
-from dsops.evaluate.predict import TorchBackend, predict
 from dsops.evaluate.report import markdown
-
-
-def resolve_weights(target: str | os.PathLike) -> tuple[Path, Path]:
-    """RUN folder or .pt -> (weights, folder the results go to)."""
-    p = Path(target)
-    if p.is_dir():
-        for name in ("best.pt", "last.pt"):
-            if (p / name).is_file():
-                return p / name, p
-        raise UsageError("run folder holds no best.pt or last.pt", file=str(p), fix="train first: `dsops train`")
-    if p.suffix == ".pt" and p.is_file():
-        return p, p.parent
-    raise UsageError("not a run folder or a .pt checkpoint", file=str(p), fix="pass RUN or RUN/best.pt")
+from dsops.inference import TorchBackend, predict, resolve_weights
 
 
 def manifest_of_run(weights_meta: dict, run_dir: Path) -> Path:
@@ -53,16 +40,17 @@ def evaluate_weights(target: str | os.PathLike, *, manifest: str | os.PathLike |
                      progress: bool = True, paths: dict | None = None) -> dict:
     """Evaluate RUN (its best.pt) or a checkpoint. ``out_dir``: "run" = the run folder, None = write nothing;
     ``paths`` ({"json", "markdown", "predictions"}) names the three files explicitly instead."""
+    from dsops.core.device import resolve_device, resolve_precision
     from dsops.models.flops import gflops, n_params
-    from dsops.train.checkpoint import load_model
-    from dsops.train.trainer import resolve_device, resolve_precision
 
-    weights, run_dir = resolve_weights(target)
-    out_dir = run_dir if out_dir == "run" else out_dir
+    ref = resolve_weights(target)
+    weights = ref.weights
+    out_dir = ref.out_dir if out_dir == "run" else out_dir
     dev = resolve_device(device)
     prec = resolve_precision(precision, dev)
-    model, meta = load_model(weights, dev)
-    manifest_path = Path(manifest) if manifest else manifest_of_run(meta, run_dir)
+    backend = TorchBackend.load(weights, imgsz, device=dev, precision=prec)
+    model, meta = backend.model, backend.meta
+    manifest_path = Path(manifest) if manifest else manifest_of_run(meta, ref.out_dir)
     m = Manifest.read(manifest_path)
     if list(m.classes) != list(meta["names"]):
         raise UsageError(f"manifest classes {m.classes} differ from the model's {meta['names']}",
@@ -71,12 +59,11 @@ def evaluate_weights(target: str | os.PathLike, *, manifest: str | os.PathLike |
     if not samples:
         raise UsageError(f"manifest has no samples in split {split!r}", file=str(manifest_path),
                          fix="choose --split train|val|test, or split the manifest first")
-    imgsz = imgsz or int(meta["train_config"]["imgsz"])
-    backend = TorchBackend(model, dev, prec, channels_last=prec != "fp32")
-    predict(backend, m, samples[: min(2, len(samples))], imgsz, conf=conf, iou=iou, batch=1)  # warm-up
+    imgsz = backend.imgsz[0]
+    predict(backend, m, samples[: min(2, len(samples))], conf=conf, iou=iou, batch=1)  # warm-up
     speed: dict = {}
     t0 = time.time()
-    preds = predict(backend, m, samples, imgsz, conf=conf, iou=iou, batch=batch, speed=speed, progress=progress)
+    preds = predict(backend, m, samples, conf=conf, iou=iou, batch=batch, speed=speed, progress=progress)
     metrics = evaluate(samples, preds, m.classes, subsets=True)
     report = {
         "kind": "dsops.eval", "schema_version": 1, "weights": str(weights), "model": meta["model_config"]["name"],

@@ -111,10 +111,10 @@ def model_card(doc: dict) -> str:
         "On the RK3588S (aarch64, `pip install rknn-toolkit-lite2` and the matching `librknnrt.so`):",
         "",
         "```",
-        f"python -m dsops.export.rknn_lite {doc['artefacts'].get('rknn', {}).get('path', 'model.rknn')} image.jpg",
+        f"python -m dsops.inference.rknn_lite {doc['artefacts'].get('rknn', {}).get('path', 'model.rknn')} image.jpg",
         "```",
         "",
-        "`dsops/export/rknn_lite.py` needs only numpy, OpenCV and the dsops.inference post-processing.",
+        "`dsops.inference.rknn_lite` needs only numpy, OpenCV, rknn-toolkit-lite2 and dsops' numpy-only inference package.",
         "",
     ]
     return "\n".join(lines)

@@ -28,6 +28,10 @@ class PreparedImage:
     def load(self) -> np.ndarray:
         return np.load(self.array)
 
+    def load_nhwc(self) -> np.ndarray:
+        """(1, H, W, 3) uint8: what a dsops.inference Backend runs."""
+        return self.load().transpose(0, 2, 3, 1)
+
     def load_float(self) -> np.ndarray:
         """The ONNX input: (1, 3, H, W) float32 in [0, 1]."""
         return self.load().astype(np.float32) / 255.0

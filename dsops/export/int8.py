@@ -16,7 +16,9 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from dsops.core.errors import DataError, UsageError
+import numpy as np
+
+from dsops.core.errors import DataError
 from dsops.core.io import atomic_write_json, atomic_write_text, sha256_file, sha256_json
 from dsops.core.manifest import Manifest
 from dsops.core.schema import validate
@@ -43,20 +45,6 @@ class ExportReport:
         return not self.failures
 
 
-def resolve_weights(run_or_weights: Path) -> tuple[Path, Path | None]:
-    """A run folder (its best.pt, else last.pt) or a .pt file -> (weights, run folder or None)."""
-    p = Path(run_or_weights)
-    if p.is_dir():
-        for name in ("best.pt", "last.pt"):
-            if (p / name).is_file():
-                return p / name, p
-        raise UsageError("run folder has no best.pt or last.pt", file=str(p),
-                         fix="pass the folder `dsops train` wrote, or a .pt file")
-    if not p.is_file():
-        raise UsageError("weights not found", file=str(p), fix="pass a run folder or a .pt written by `dsops train`")
-    return p, (p.parent if (p.parent / "run.json").is_file() else None)
-
-
 def eval_samples(manifest: Manifest, cfg: ExportConfig) -> list:
     pool = sorted(manifest.select(split=cfg.eval_split), key=lambda s: s.key)
     if not pool:
@@ -70,10 +58,12 @@ def eval_samples(manifest: Manifest, cfg: ExportConfig) -> list:
 def export_int8(run_or_weights: Path, manifest_path: Path, out: Path, cfg: ExportConfig, *, log=print,
                 work_dir: Path | None = None) -> ExportReport:
     from dsops.evaluate import evaluate
+    from dsops.inference import OnnxBackend, resolve_weights
     from dsops.models import export_onnx
-    from dsops.train.checkpoint import load_model
+    from dsops.models.checkpoint import load_model
 
-    weights, run_dir = resolve_weights(run_or_weights)
+    ref_weights = resolve_weights(run_or_weights)
+    weights, run_dir = ref_weights.weights, ref_weights.run_dir
     manifest = Manifest.read(manifest_path)
     model, meta = load_model(weights)
     if model.nc != len(manifest.classes):
@@ -84,7 +74,8 @@ def export_int8(run_or_weights: Path, manifest_path: Path, out: Path, cfg: Expor
     t_start = time.monotonic()
 
     fp32 = export_onnx(model, out / FP32_NAME, cfg.imgsz, head="rknn", opset=cfg.ort.opset, names=manifest.classes)
-    names = ort_int8.output_names(fp32)
+    fp32_backend = OnnxBackend(fp32)
+    names = fp32_backend.output_names
     log(f"export: FP32 ONNX {fp32} ({fp32.stat().st_size / 1e6:.2f} MB, {len(names)} outputs)")
 
     calib_samples = calibration.select(manifest, cfg.calib, cfg.imgsz)
@@ -105,19 +96,16 @@ def export_int8(run_or_weights: Path, manifest_path: Path, out: Path, cfg: Expor
         log(f"export: calibration {len(calib)} {cfg.calib.split} images ({cfg.calib.strategy}, seed "
             f"{cfg.calib.seed}); evaluation {len(evalp)} {cfg.eval_split} images; cosine on {len(held)} held out")
 
-        from dsops.inference import postprocess_rknn
-
         # FP32 reference
         ref: dict[int, list] = {}
         dets = {}
-        for i, (im, outs) in enumerate(ort_int8.run_outputs(fp32, evalp)):
-            outs = ort_int8.as_float32(outs)
-            dets[im.key] = postprocess_rknn(outs, im.lb, **post)
+        for i, (im, outs) in enumerate(_run(fp32_backend, evalp)):
+            dets[im.key] = fp32_backend.postprocess(outs, 0, im.lb, **post)
             if i in held:
                 ref[i] = outs
         m = evaluate(evals, dets, classes, subsets=False)
         rows_fp32 = Row("ONNX FP32 (ORT)", FP32_NAME, 100 * m["mAP50"], 100 * m["mAP50_95"],
-                        size_mb=_mb(fp32), latency_ms=ort_int8.latency_ms(fp32, evalp[held[0]], cfg.ort.latency_runs),
+                        size_mb=_mb(fp32), latency_ms=_latency(fp32, evalp[held[0]], cfg.ort.latency_runs),
                         latency_note="(host CPU, 1 thread)")
         quantization: dict = {}
         float_part = _float_part(fp32)
@@ -132,12 +120,11 @@ def export_int8(run_or_weights: Path, manifest_path: Path, out: Path, cfg: Expor
             if cfg.ort.keep_float == "head":
                 quantization["onnxruntime"]["float_part"] = float_part
             log(f"export: ORT INT8 {int8} ({_mb(int8):.2f} MB, {time.monotonic() - t:.1f} s)")
-            m, cosine["onnxruntime"], int8_dets = _score(
-                ((im, ort_int8.as_float32(outs)) for im, outs in ort_int8.run_outputs(int8, evalp)),
-                evals, classes, post, ref, names)
+            m, cosine["onnxruntime"], int8_dets = _score(_run(OnnxBackend(int8), evalp), fp32_backend, evals,
+                                                         classes, post, ref, names)
             others.append(Row("ONNX INT8 (ORT QDQ)", ORT_NAME, 100 * m["mAP50"], 100 * m["mAP50_95"],
                               size_mb=_mb(int8),
-                              latency_ms=ort_int8.latency_ms(int8, evalp[held[0]], cfg.ort.latency_runs),
+                              latency_ms=_latency(int8, evalp[held[0]], cfg.ort.latency_runs),
                               latency_note="(host CPU, 1 thread)",
                               min_cosine=min_cosine(cosine["onnxruntime"]),
                               d_mAP50_ci=_interval(evals, dets, int8_dets, classes, cfg)))
@@ -160,8 +147,9 @@ def export_int8(run_or_weights: Path, manifest_path: Path, out: Path, cfg: Expor
             shutil.copyfile(res.log, out / "rknn" / "convert.log")
             if res.analysis_dir and (res.analysis_dir / "error_analysis.txt").is_file():
                 shutil.copyfile(res.analysis_dir / "error_analysis.txt", out / "rknn" / "error_analysis.txt")
+            # the simulator runs inside the toolkit's environment; its outputs get the rknn head's post-processing
             m, cosine["rknn"], rknn_dets = _score(((im, res.load_outputs(i)) for i, im in enumerate(evalp)),
-                                                  evals, classes, post, ref, names)
+                                                  fp32_backend, evals, classes, post, ref, names)
             quantization["rknn"] = {**res.settings, "toolkit_version": res.toolkit_version,
                                     "calibration_images": len(calib)}
             if cfg.rknn.keep_float == "head":
@@ -216,16 +204,29 @@ def _interval(evals, reference: dict, other: dict, classes, cfg: ExportConfig) -
     return [round(r["low"], 2), round(r["high"], 2)]
 
 
-def _score(outputs, evals, classes, post, ref: dict, names) -> tuple[dict, dict, dict]:
-    """(image, raw outputs) in evaluation order -> (metrics, per-output cosine vs the FP32 ``ref`` images,
-    detections per image key)."""
+def _run(backend, images: list[PreparedImage]):
+    """Yield (image, the backend's raw outputs) for each prepared image."""
+    for im in images:
+        yield im, backend.run(im.load_nhwc())
+
+
+def _latency(model: Path, image: PreparedImage, runs: int) -> float:
+    """Median ms of one ONNX Runtime inference at one thread (the portable model's figure in the table)."""
+    from dsops.inference import OnnxBackend, latency_ms
+
+    return latency_ms(OnnxBackend(model, threads=1), image.load_nhwc()[0], runs)
+
+
+def _score(outputs, backend, evals, classes, post, ref: dict, names) -> tuple[dict, dict, dict]:
+    """(image, raw outputs) in evaluation order, post-processed as ``backend``'s head -> (metrics, per-output
+    cosine vs the FP32 ``ref`` images, detections per image key)."""
     from dsops.evaluate import evaluate
-    from dsops.inference import postprocess_rknn
 
     acc = CosineAccumulator(names)
     dets = {}
     for i, (im, outs) in enumerate(outputs):
-        dets[im.key] = postprocess_rknn(outs, im.lb, **post)
+        outs = [np.asarray(o, dtype=np.float32) for o in outs]
+        dets[im.key] = backend.postprocess(outs, 0, im.lb, **post)
         if i in ref:
             acc.add(ref[i], outs)
     return evaluate(evals, dets, classes, subsets=False), acc.result(), dets
@@ -241,7 +242,7 @@ def _artefact(p: Path, out: Path) -> dict:
 
 def _manifest(cfg, weights, run_dir, meta, manifest_path, manifest, calib: list[PreparedImage], evals, held, evalp,
               rows, cosine, quantization, artefacts, toolkit, failures, low_cos, seconds) -> dict:
-    from dsops.train.record import code_version, package_versions, split_hashes
+    from dsops.core.provenance import code_version, package_versions, split_hashes
 
     run_record = None
     if run_dir and (run_dir / "run.json").is_file():

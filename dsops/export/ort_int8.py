@@ -1,5 +1,5 @@
 """Portable INT8 with ONNX Runtime: static QDQ quantization (per-channel QInt8 weights, QUInt8 activations)
-calibrated on the same images as the RKNN model, plus FP32/INT8 latency at one thread.
+calibrated on the same images as the RKNN model. The quantized model runs on dsops.inference.OnnxBackend.
 
 QUInt8 activations: on this CPU QInt8 activations ran 2-3x slower than FP32, QUInt8 ran faster. Opset >= 13:
 per-channel QDQ needs the ``axis`` attribute of QuantizeLinear/DequantizeLinear, which opset 12 lacks (the model
@@ -7,32 +7,14 @@ written at opset 12 fails to load).
 """
 from __future__ import annotations
 
-import statistics
 import tempfile
-import time
 from pathlib import Path
-
-import numpy as np
 
 from dsops.core.errors import DataError
 from dsops.export.config import OrtConfig
 from dsops.export.graph import head_tail, silu_nodes
 from dsops.export.inputs import PreparedImage
-
-
-def session(path: Path, threads: int | None = None):
-    import onnxruntime as ort
-
-    opts = ort.SessionOptions()
-    if threads:
-        opts.intra_op_num_threads = threads
-        opts.inter_op_num_threads = 1
-    opts.log_severity_level = 3
-    try:
-        return ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
-    except Exception as e:  # ORT raises several types for bad graphs; say which file, keep the cause
-        raise DataError(f"ONNX Runtime cannot load the model: {e}", file=str(path),
-                        fix="re-export it with `dsops export onnx`") from e
+from dsops.inference import ort_session
 
 
 class _Reader:
@@ -70,7 +52,7 @@ def quantize(fp32: Path, out: Path, calib: list[PreparedImage], cfg: OrtConfig) 
         raise DataError(f"the FP32 model has opset {opset}; per-channel QDQ needs >= 13", file=str(fp32),
                         fix="re-export with `dsops export onnx --opset 19`")
     method_extra = {"CalibPercentile": cfg.percentile} if cfg.calibration == "percentile" else {}
-    input_name = session(fp32).get_inputs()[0].name
+    input_name = ort_session(fp32).get_inputs()[0].name
     method = {"minmax": CalibrationMethod.MinMax, "percentile": CalibrationMethod.Percentile,
               "entropy": CalibrationMethod.Entropy}[cfg.calibration]
     with tempfile.TemporaryDirectory(prefix="dsops-ort-") as tmp:
@@ -101,34 +83,3 @@ def quantize(fp32: Path, out: Path, calib: list[PreparedImage], cfg: OrtConfig) 
             "calibration": cfg.calibration, **({"percentile": cfg.percentile} if method_extra else {}),
             "keep_float": cfg.keep_float, "silu": cfg.silu, "float_nodes": len(kept),
             "calibration_images": len(calib), "opset": opset}
-
-
-
-def run_outputs(path: Path, images: list[PreparedImage], threads: int | None = None):
-    """Yield (image, list of output arrays) for each prepared image."""
-    sess = session(path, threads)
-    name = sess.get_inputs()[0].name
-    for im in images:
-        yield im, sess.run(None, {name: im.load_float()})
-
-
-def latency_ms(path: Path, image: PreparedImage, runs: int, threads: int = 1) -> float:
-    """Median wall time of one inference (after two warm-up runs), single-threaded unless told otherwise."""
-    sess = session(path, threads)
-    feed = {sess.get_inputs()[0].name: image.load_float()}
-    for _ in range(2):
-        sess.run(None, feed)
-    times = []
-    for _ in range(runs):
-        t = time.perf_counter()
-        sess.run(None, feed)
-        times.append((time.perf_counter() - t) * 1000)
-    return float(statistics.median(times))
-
-
-def output_names(path: Path) -> list[str]:
-    return [o.name for o in session(path).get_outputs()]
-
-
-def as_float32(outputs) -> list[np.ndarray]:
-    return [np.asarray(o, dtype=np.float32) for o in outputs]

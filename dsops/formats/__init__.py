@@ -1,5 +1,6 @@
 """Annotation formats, one module each (``NAME``, ``detect(path)``, ``read(layout, report)``, ``write(manifest,
-out_dir, ...)``), and the registry ingest and ``dsops convert`` look them up in."""
+out_dir, ...)``), and the registry ingest and ``dsops convert`` look them up in. ``prelabel_sidecar`` is the record
+`dsops prelabel` keeps beside LabelImg files, not an annotation format (it is not in the registry)."""
 from __future__ import annotations
 
 import importlib

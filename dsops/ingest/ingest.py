@@ -22,10 +22,9 @@ from dsops.core.types import SPLITS, SUBSETS, Box, Sample, Source
 from dsops import formats
 from dsops.formats.base import Entry, Layout, RawBox, dangling, dangling_message, inside, list_images
 from dsops.formats.ultralytics import yaml_file as ultralytics_yaml
-from dsops.ingest import images
+from dsops.ingest import images, origins
 from dsops.ingest.classmap import DROP, ClassMap
 from dsops.ingest.report import DroppedBox, Quarantined, Report
-from dsops.prelabel import review
 
 
 @dataclass
@@ -235,7 +234,7 @@ def run(config: IngestConfig, *, progress: bool = True) -> tuple[Manifest, Repor
                 samples.append(sample)
     _flag_duplicates(samples, report)
     # files `dsops prelabel` wrote: each box's origin (human / model / model-edited) and the deleted ones
-    samples, report.review = review.apply(samples, {src.name: lay for src, lay, *_ in per_source}, classes,
+    samples, report.review = origins.apply(samples, {src.name: lay for src, lay, *_ in per_source}, classes,
                                           config.class_map)
     if not config.name:
         config.name = report.name = default_name or sources[0].name

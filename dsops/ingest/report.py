@@ -58,7 +58,7 @@ class Report:
     manifest_version: str | None = None
     elapsed_s: float | None = None
     by_source: dict[str, dict] = field(default_factory=dict)  # per-source tallies (see set_by_source)
-    review: dict = field(default_factory=dict)  # pre-labelled files re-ingested (dsops.prelabel.review.apply)
+    review: dict = field(default_factory=dict)  # pre-labelled files re-ingested (dsops.ingest.origins.apply)
 
     def set_by_source(self, sources, samples) -> None:
         """Per-source counts (one source per subset in the paper's setup), from the accepted samples and the
@@ -142,7 +142,7 @@ class Report:
                  f"+ {c['boxes']['dropped']} dropped"
                  + ("" if self.balanced else "  [REPORT DOES NOT BALANCE: a dsops bug, please report it]")]
         if self.review:
-            from dsops.prelabel.review import summary_line
+            from dsops.ingest.origins import summary_line
 
             lines.append("  " + summary_line(self.review["counts"]))
         for code, v in self.by_code().items():

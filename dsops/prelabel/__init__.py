@@ -7,11 +7,12 @@ re-ingest tells each box's origin from the sidecar the pre-labelling wrote.
     # a person opens frames/ in LabelImg, fixes boxes, presses Space (Verify) or saves, then:
     dsops ingest frames/ -o m.jsonl       # every box: source human | model | model-edited; deleted ones counted
 
-Modules: ``sidecar`` (the JSON record, schemas/prelabel.schema.json), ``writer`` (model -> LabelImg files),
-``review`` (files as a person left them + sidecar -> box origins), ``measure`` (how much correction a model's
-pre-labels would need on an already labelled set; benchmarks/prelabel.py).
+Modules: ``writer`` (model -> LabelImg files), ``measure`` (how much correction a model's pre-labels would need
+on an already labelled set; benchmarks/prelabel.py). Below them, as re-ingest needs them without a model:
+dsops.formats.prelabel_sidecar (the JSON record, schemas/prelabel.schema.json) and dsops.ingest.origins (files as a
+person left them + sidecar -> box origins).
 """
-from dsops.prelabel.sidecar import SIDECAR_NAME
+from dsops.formats.prelabel_sidecar import SIDECAR_NAME
 from dsops.prelabel.writer import FORMATS, prelabel
 
 __all__ = ["SIDECAR_NAME", "FORMATS", "prelabel"]

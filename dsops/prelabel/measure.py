@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from dsops.core.errors import UsageError
-from dsops.inference import box_iou
+from dsops.core.geometry import box_iou
 
 OK_IOU = 0.9
 MATCH_IOU = 0.5

@@ -1,6 +1,6 @@
 """`dsops prelabel`: a detector's boxes written as the LabelImg files a person would have saved.
 
-For every image without an annotation the writer runs the model (any backend of dsops.deploy.runtime: a run
+For every image without an annotation the writer runs the model (any backend of dsops.inference: a run
 folder or .pt, an .onnx, an .rknn on the board), rounds each box to the integer corners LabelImg itself stores
 (nearest pixel, inside the image, xmin / ymin >= 1, the rule LabelImg applies on save), and writes the file with
 the byte-exact LabelImg writers of dsops.formats; LabelImg opens it with the boxes drawn and, saved unchanged,
@@ -19,22 +19,10 @@ from dsops.core.io import sha256_bytes, sha256_file
 from dsops.core.types import Box
 from dsops.formats import createml, voc, yolo
 from dsops.formats.base import is_image_name, list_images
-from dsops.prelabel import sidecar
+from dsops.formats import prelabel_sidecar as sidecar
 
 FORMATS = {"voc": voc, "yolo": yolo, "createml": createml}   # LabelImg's three save formats
 LABELIMG_SUFFIXES = tuple(m.SUFFIX for m in FORMATS.values())
-
-
-def resolve_model(model: str | os.PathLike) -> Path:
-    """A run folder (its best.pt, else last.pt) or a model file."""
-    p = Path(model)
-    if p.is_dir():
-        for name in ("best.pt", "last.pt"):
-            if (p / name).is_file():
-                return p / name
-        raise UsageError("the run folder holds no best.pt or last.pt", file=str(p),
-                         fix="train first (`dsops train`), or pass a .pt / .onnx / .rknn model")
-    return p
 
 
 def list_inputs(images: str | os.PathLike) -> list[Path]:
@@ -97,7 +85,7 @@ def prelabel(images: str | os.PathLike, model: str | os.PathLike, fmt: str, out_
     ``voc_path_dir``: the folder VOC's ``<path>`` names for the image (default: where it is; a pipeline stage
     writes in a staging folder and names the final one)."""
     from dsops.core.image import ImageError, decode, read_bytes
-    from dsops.deploy.runtime import load_backend
+    from dsops.inference import load_backend, model_file
     from dsops.ingest.classmap import DROP
 
     if fmt not in FORMATS:
@@ -108,7 +96,7 @@ def prelabel(images: str | os.PathLike, model: str | os.PathLike, fmt: str, out_
     side_path = Path(sidecar_path) if sidecar_path else out / sidecar.SIDECAR_NAME
     side_dir = side_path.parent
     doc = sidecar.load_or_empty(side_path)
-    model_path = resolve_model(model)
+    model_path = model_file(model)
     if backend is None:
         backend = load_backend(model_path, imgsz)
     names = list(backend.names)

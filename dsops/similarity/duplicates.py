@@ -17,6 +17,7 @@ from typing import Callable, Iterable
 import numpy as np
 
 from dsops.core.cpus import usable_cores
+from dsops.core.geometry import box_iou
 from dsops.core.image import read_image
 from dsops.core.manifest import Manifest
 from dsops.core.types import Sample
@@ -163,17 +164,10 @@ def _normalized(sample: Sample, window: tuple[float, float, float, float] = (0, 
     return [(b.cls, (b.x1 - ox) / ww, (b.y1 - oy) / wh, (b.x2 - ox) / ww, (b.y2 - oy) / wh) for b in sample.boxes]
 
 
-def _iou(p: tuple, q: tuple) -> float:
-    ix = max(0.0, min(p[3], q[3]) - max(p[1], q[1]))
-    iy = max(0.0, min(p[4], q[4]) - max(p[2], q[2]))
-    inter = ix * iy
-    union = (p[3] - p[1]) * (p[4] - p[2]) + (q[3] - q[1]) * (q[4] - q[2]) - inter
-    return inter / union if union > 0 else 0.0
-
-
 def compare_boxes(a: list[tuple], b: list[tuple], min_iou: float) -> dict | None:
     """None when every box of one matches a box of the other (greedy by IoU); else what disagrees."""
-    pairs = sorted(((_iou(p, q), i, j) for i, p in enumerate(a) for j, q in enumerate(b)), reverse=True)
+    ious = box_iou([p[1:] for p in a], [q[1:] for q in b])
+    pairs = sorted(((float(ious[i, j]), i, j) for i in range(len(a)) for j in range(len(b))), reverse=True)
     used_a, used_b, class_diff = set(), set(), []
     for iou, i, j in pairs:
         if iou < min_iou or i in used_a or j in used_b:

@@ -14,7 +14,7 @@ DESCRIPTION = ("fly rendered drones past a model (an axial approach, a two-drone
 def run(params: dict, inputs: dict[str, Path], outputs: dict[str, Path], *, context) -> dict:
     from dsops.core.io import atomic_write_json
     from dsops.deploy.flights import FlightsConfig, evaluate_flights, plot_flights
-    from dsops.deploy.runtime import load_backend
+    from dsops.inference import load_backend
 
     model = _model_file(inputs["model"], params.get("model_file", "model-int8.onnx"))
     # every other setting's default is FlightsConfig's own (tests/stages/test_params_defaults.py)

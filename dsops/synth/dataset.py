@@ -21,6 +21,7 @@ import numpy as np
 
 from dsops import __version__
 from dsops.core.errors import UsageError
+from dsops.core.geometry import box_iou
 from dsops.core.io import atomic_write_json
 from dsops.core.types import Box
 from dsops.optics.camera import PROFILES, Camera, get_camera, save_camera
@@ -166,13 +167,6 @@ def _sample_pose(cfg: SynthConfig, rng: np.random.Generator) -> Pose:
     return Pose(float(rng.uniform(0, 360)), float(rng.uniform(-cfg.roll_deg, cfg.roll_deg)), elev)
 
 
-def _iou(a, b) -> float:
-    iw = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
-    ih = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
-    inter = iw * ih
-    return inter / ((a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter)
-
-
 def _place(cfg: SynthConfig, rng: np.random.Generator, cls: str, placed: list):
     """Draw a class instance at a random depth/pose and a position where its whole box fits, not overlapping
     already placed boxes. Returns (model, pose, position, projection, light) or None after 20 tries."""
@@ -192,7 +186,7 @@ def _place(cfg: SynthConfig, rng: np.random.Generator, cls: str, placed: list):
         du = rng.uniform(1 - x1, cam.width - 1 - x2)
         dv = rng.uniform(1 - y1, cam.height - 1 - y2)
         box = (x1 + du, y1 + dv, x2 + du, y2 + dv)
-        if any(_iou(box, b) > 0.05 for b in placed):
+        if placed and box_iou([box], placed).max() > 0.05:
             continue
         k = cam.focal_px / Z
         return model, pose, (du / k, dv / k, Z), p0.shifted(du, dv)

@@ -20,55 +20,30 @@ from torch import nn
 
 from dsops.augment import build_compose, load_pipeline
 from dsops.augment.pipeline import serialize
-from dsops.core.cpus import cpu_has_amx, cpu_info, describe_cpu, usable_cores
+from dsops.core.cpus import cpu_info, describe_cpu, usable_cores
+from dsops.core.device import autocast, resolve_device, resolve_precision
 from dsops.core.errors import DataError, UsageError
 from dsops.core.io import atomic_write_json, atomic_write_text
 from dsops.core.manifest import Manifest
 from dsops.data import DetectionDataset, build_loader
 from dsops.evaluate.metrics import confusion_matrix, evaluate, fitness, pr_at_max_f1
-from dsops.evaluate.predict import TorchBackend, autocast, predict
+from dsops.inference import TorchBackend, predict
 from dsops.train import distributed as D
 from dsops.train import plots
-from dsops.train.checkpoint import read_checkpoint, rng_state, save_checkpoint, set_rng_state
+from dsops.models.checkpoint import read_checkpoint, save_checkpoint
+from dsops.train.rng import rng_state, set_rng_state
 from dsops.train.config import TrainConfig
 from dsops.train.ema import ModelEMA, unwrap
 from dsops.train.loss import DetectionLoss, LossGains
 from dsops.train.optim import OptimizerChoice, build_optimizer, lr_factor, resolve_optimizer, warmup
-from dsops.train.record import (code_version, package_versions, read_results, split_hashes, write_results)
+from dsops.core.provenance import code_version, package_versions, split_hashes
+from dsops.train.record import read_results, write_results
 
 
-def resolve_device(name: str) -> torch.device:
-    if name == "auto":
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    if name.startswith("cuda") and not torch.cuda.is_available():
-        raise UsageError(f"device {name!r} asked for, but this torch build sees no CUDA GPU",
-                         fix="use device: cpu (or auto), or install a CUDA build of torch")
-    return torch.device(name)
-
-
-BF16_CAPABILITY = (8, 0)  # Ampere and later: bf16 tensor cores. Volta / Turing (V100 7.0, T4 7.5) emulate bf16
 SYNC_BN_BELOW = 8         # per-GPU batch under which BatchNorm statistics get noisy enough to hurt (sync_bn: auto)
 REPORT_EVERY_S = 1.0      # the progress text reads the device at most this often
 CHECK_EVERY = 50          # steps between finite-loss checks: a device read (+ under DDP an all-reduce), same step
                           # on every rank, so all of them stop together instead of some waiting for the others
-
-
-def resolve_precision(precision: str, device: torch.device, recorded: str | None = None) -> str:
-    """auto: bf16 autocast on GPUs with native bf16 (compute capability >= 8.0: A100, RTX 30xx / 40xx, H100), fp16
-    AMP with a loss scaler on older ones (V100, T4: ``torch.cuda.is_bf16_supported()`` says yes there too, but
-    emulates it slowly), bf16 autocast on CPUs with AMX, else fp32. The training device is asked, not the current one.
-
-    ``recorded``: the precision a resumed run trained with; auto keeps it where this device can run it, so a resume
-    on another machine continues in the same arithmetic."""
-    if precision != "auto":
-        if precision == "fp16" and device.type != "cuda":
-            raise UsageError("precision fp16 needs a CUDA device", fix="use bf16 or fp32 on CPU")
-        return precision
-    if recorded is not None and (recorded != "fp16" or device.type == "cuda"):
-        return recorded
-    if device.type == "cuda":
-        return "bf16" if torch.cuda.get_device_capability(device) >= BF16_CAPABILITY else "fp16"
-    return "bf16" if cpu_has_amx() else "fp32"
 
 
 def resolve_deterministic(deterministic: bool | None, device: torch.device) -> bool:
@@ -164,7 +139,7 @@ class Trainer:
             train = train[: cfg.max_train_images]
         self.val_samples = self.manifest.select(split=cfg.val_split, subset=cfg.subset)
         if cfg.exclude_unreviewed:  # pre-labelled images nobody reviewed: neither trained on nor scored against
-            from dsops.prelabel.review import unreviewed
+            from dsops.ingest.origins import unreviewed
 
             train = [s for s in train if not unreviewed(s)]
             self.val_samples = [s for s in self.val_samples if not unreviewed(s)]
@@ -415,9 +390,10 @@ class Trainer:
 
     def validate(self, final: bool = False) -> dict:
         """EMA weights through the deployment path (letterbox, decoded head, shared NMS), COCO metrics."""
-        backend = TorchBackend(self.ema.module, self.device, self.precision, self.channels_last)
-        preds = predict(backend, self.manifest, self.val_samples, self.cfg.imgsz, conf=self.cfg.val_conf,
-                        iou=self.cfg.val_iou, batch=max(self.local_batch * 2, 1))
+        backend = TorchBackend(self.ema.module, names=self.names, imgsz=self.cfg.imgsz, device=self.device,
+                               precision=self.precision, channels_last=self.channels_last)
+        preds = predict(backend, self.manifest, self.val_samples, conf=self.cfg.val_conf, iou=self.cfg.val_iou,
+                        batch=max(self.local_batch * 2, 1))
         metrics = evaluate(self.val_samples, preds, self.names, subsets=True)
         if final and self.cfg.plots:
             pr = pr_at_max_f1(self.val_samples, preds, len(self.names))

@@ -7,7 +7,7 @@ import pytest
 from PIL import Image
 
 from dsops.core.image import ImageError, decode, read_image
-from dsops.deploy.runtime import Backend
+from dsops.inference import Backend
 
 
 @pytest.fixture

@@ -64,7 +64,7 @@ def test_tagging_reviewed_in_the_app_accepts_the_model_boxes(tmp_path, dataset_n
     import fiftyone as fo
 
     from dsops.core.manifest import Manifest
-    from dsops.prelabel.review import unreviewed
+    from dsops.ingest.origins import unreviewed
 
     _images(tmp_path / "frames")
     (tmp_path / "m.onnx").write_bytes(b"x")

@@ -11,7 +11,7 @@ from dsops.optics.camera import PROFILES
 from dsops.deploy.detect import (DetectConfig, RecordWriter, RunCounts, annotate, detect_stream, open_source,
                                  read_records)
 from dsops.deploy.metrics import mean_relative_error
-from dsops.deploy.runtime import Backend
+from dsops.inference import Backend
 from dsops.deploy.simulate import with_second_boxes
 from dsops.inference import Detections
 from dsops.synth import SequenceConfig, SynthConfig, read_truth, render_dataset

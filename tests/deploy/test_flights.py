@@ -8,7 +8,7 @@ import pytest
 
 from dsops.core.schema import validate
 from dsops.deploy.flights import FlightsConfig, evaluate_flights, flight_frames, plot_flights
-from dsops.deploy.runtime import Backend
+from dsops.inference import Backend
 from dsops.deploy.simulate import with_second_boxes
 from dsops.inference import Detections
 

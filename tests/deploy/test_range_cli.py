@@ -57,9 +57,9 @@ def test_estimate_and_classes(capsys):
 
 
 def test_torch_checkpoint_backend(tmp_path):
-    from dsops.deploy.runtime import load_backend
+    from dsops.inference import load_backend
     from dsops.models import build_model
-    from dsops.train.checkpoint import save_checkpoint
+    from dsops.models.checkpoint import save_checkpoint
 
     model = build_model("adg-yolo", nc=4).eval()
     path = tmp_path / "m.pt"
@@ -75,7 +75,7 @@ def test_torch_checkpoint_backend(tmp_path):
 
 def test_rknn_model_off_the_board_says_where_it_runs(tmp_path):
     from dsops.core.errors import UsageError
-    from dsops.deploy.runtime import load_backend
+    from dsops.inference import load_backend
 
     try:
         import rknnlite  # noqa: F401

@@ -7,7 +7,7 @@ import pytest
 
 from dsops.core.errors import UsageError
 from dsops.deploy.refine import RefineConfig, crop_window, refine
-from dsops.deploy.runtime import Backend
+from dsops.inference import Backend
 
 FRAME = (1920, 1080)
 
@@ -23,9 +23,9 @@ class ThresholdBackend(Backend):
     def raw(self, img_lb):
         ys, xs = np.nonzero(img_lb[..., 0] > 128)
         if not len(xs):
-            return np.zeros((5, 0), np.float32)
+            return np.zeros((1, 5, 0), np.float32)
         x1, x2, y1, y2 = xs.min(), xs.max() + 1.0, ys.min(), ys.max() + 1.0
-        return np.array([[(x1 + x2) / 2], [(y1 + y2) / 2], [x2 - x1], [y2 - y1], [0.9]], np.float32)
+        return np.array([[[(x1 + x2) / 2], [(y1 + y2) / 2], [x2 - x1], [y2 - y1], [0.9]]], np.float32)
 
 
 def frame_with_box(x1, y1, x2, y2):
@@ -123,7 +123,7 @@ def test_tracked_target_lost_by_the_full_frame_is_found_on_its_predicted_crop():
         """Misses anything under 20 input pixels wide, as a network misses targets below its smallest stride."""
         def raw(self, img_lb):
             out = super().raw(img_lb)
-            return out if out.shape[1] and out[2, 0] >= 20 else np.zeros((5, 0), np.float32)
+            return out if out.shape[2] and out[0, 2, 0] >= 20 else np.zeros((1, 5, 0), np.float32)
 
     widths = np.linspace(90.0, 40.0, 20)         # 30 -> 13 px in the 3x-shrunk full frame
     x = 800.0 + 4.0 * np.arange(len(widths))      # drifting right at 120 px/s

@@ -8,7 +8,7 @@ import pytest
 from dsops.deploy.metrics import id_switches, match_truth, series_error
 from dsops.deploy.simulate import crossing_pass, flight_boxes, noisy, smooth_path, with_second_boxes
 from dsops.deploy.tracker import Tracker, TrackerConfig
-from dsops.inference import box_overlap
+from dsops.core.geometry import box_overlap
 
 FPS = 30.0
 

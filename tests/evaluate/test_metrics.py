@@ -9,7 +9,8 @@ import pytest
 
 from dsops.core.manifest import Manifest
 from dsops.core.types import Box, Sample, Source
-from dsops.evaluate import evaluate, fitness, predict
+from dsops.evaluate import evaluate, fitness
+from dsops.inference import Backend, predict
 from dsops.evaluate.metrics import coco_dicts, confusion_matrix, match
 from dsops.inference import Detections
 
@@ -117,14 +118,17 @@ def test_predict_runs_the_deployment_path_with_any_backend(make_image, tmp_path)
     m = Manifest("t", ["drone"], [Source("s", str(tmp_path), "synth")],
                  [Sample("a.jpg", "0" * 64, 200, 100, (Box(0, 20, 10, 60, 50),), source="s", split="test")])
 
-    def backend(batch: np.ndarray) -> np.ndarray:
-        assert batch.shape == (1, 64, 64, 3) and batch.dtype == np.uint8
-        out = np.zeros((1, 5, 3), np.float32)
-        out[0, :, 0] = [12.8, 25.6, 12.8, 12.8, 0.9]  # cx, cy, w, h (input px), score: (20,10)-(60,50) original
-        return out
+    class Fixed(Backend):
+        names, imgsz = ["drone"], (64, 64)
+
+        def run(self, batch: np.ndarray) -> list[np.ndarray]:
+            assert batch.shape == (1, 64, 64, 3) and batch.dtype == np.uint8
+            out = np.zeros((1, 5, 3), np.float32)
+            out[0, :, 0] = [12.8, 25.6, 12.8, 12.8, 0.9]  # cx, cy, w, h (input px), score: (20,10)-(60,50) original
+            return [out]
 
     speed = {}
-    preds = predict(backend, m, m.samples, 64, speed=speed)
+    preds = predict(Fixed(), m, m.samples, speed=speed)
     d = preds["s:a.jpg"]
     assert len(d) == 1 and np.allclose(d.xyxy[0], [20, 10, 60, 50], atol=0.01)
     assert set(speed) >= {"preprocess", "inference", "postprocess"}

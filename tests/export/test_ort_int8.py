@@ -9,6 +9,7 @@ from dsops.core.manifest import Manifest
 from dsops.export import ort_int8
 from dsops.export.config import OrtConfig
 from dsops.export.inputs import prepare
+from dsops.inference import OnnxBackend, latency_ms, ort_session
 
 
 @pytest.fixture(scope="module")
@@ -43,14 +44,14 @@ def test_qdq_per_channel_uint8_activations(fp32_and_calib):
     q_zero = [inits[n.input[2]] for n in g.node if n.op_type == "QuantizeLinear" and len(n.input) > 2]
     assert q_zero and all(z.data_type == onnx.TensorProto.UINT8 for z in q_zero)
     assert int8.stat().st_size < fp32.stat().st_size / 2
-    outs = dict(ort_int8.run_outputs(int8, calib[:1]))
-    ref = dict(ort_int8.run_outputs(fp32, calib[:1]))
-    (o,), (r,) = outs.values(), ref.values()
+    q, f = OnnxBackend(int8), OnnxBackend(fp32)
+    assert q.head == f.head == "rknn" and q.imgsz == f.imgsz == (96, 96)
+    o, r = q.run(calib[0].load_nhwc()), f.run(calib[0].load_nhwc())
     assert [x.shape for x in o] == [x.shape for x in r] and len(o) == 9
     # the box logits of a real network survive INT8 closely even untrained
     a, b = r[0].ravel(), o[0].ravel()
     assert float(a @ b / np.linalg.norm(a) / np.linalg.norm(b)) > 0.95
-    assert ort_int8.latency_ms(int8, calib[0], runs=2) > 0
+    assert latency_ms(OnnxBackend(int8, threads=1), calib[0].load_nhwc()[0], runs=2) > 0
 
 
 def test_percentile_calibration_on_a_near_constant_tensor_says_use_minmax(fp32_and_calib):
@@ -79,7 +80,7 @@ def test_an_unloadable_model_names_the_file(tmp_path):
     bad = tmp_path / "bad.onnx"
     bad.write_bytes(b"not onnx")
     with pytest.raises(DataError, match="ONNX Runtime cannot load") as e:
-        ort_int8.session(bad)
+        ort_session(bad)
     assert str(bad) in str(e.value)
 
 

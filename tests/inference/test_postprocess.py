@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 import torch
 
-from dsops.inference import (Letterbox, box_iou, box_overlap, decode_rknn, nms, postprocess_decoded,
-                             postprocess_rknn)
+from dsops.core.geometry import box_iou, box_overlap
+from dsops.inference import Letterbox, decode_rknn, nms, postprocess_decoded, postprocess_rknn
 
 
 def test_nms_suppresses_overlaps_only():

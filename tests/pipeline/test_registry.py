@@ -19,7 +19,7 @@ def test_stage_module_keeps_the_contract(kind):
     if k.params_schema:
         jsonschema.Draft202012Validator.check_schema(load_schema(k.params_schema))
     versions = code_versions(k.code)
-    # rknnlite exists only on the RK3588S board (dsops.export.rknn_lite imports it there); every other import
+    # rknnlite exists only on the RK3588S board (dsops.inference.rknn_lite imports it there); every other import
     # a stage reaches must be installed here
     missing = {name for name, v in versions.items() if not v or "not installed" in v}
     assert missing <= {"rknnlite"}, versions

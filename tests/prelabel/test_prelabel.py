@@ -1,6 +1,6 @@
 """The labelling loop's Must show: prelabel -> LabelImg files that LabelImg's own save reproduces byte for byte ->
 a person edits some (moves, deletes, adds, verifies, leaves alone) -> re-ingest counts each kind right and loses
-nothing. The detector is a fixed fake backend (dsops.deploy.runtime.Backend) so every box is known; one test
+nothing. The detector is a fixed fake backend (dsops.inference.Backend) so every box is known; one test
 runs a real (untrained) checkpoint through `dsops prelabel` and `dsops ingest` on the command line."""
 from __future__ import annotations
 
@@ -12,12 +12,12 @@ import numpy as np
 import pytest
 
 from dsops.core.types import Box
-from dsops.deploy.runtime import Backend
+from dsops.inference import Backend
 from dsops.formats import createml, voc, yolo
 from dsops.inference import Detections
 from dsops.ingest import SourceSpec, ingest
 from dsops.prelabel import SIDECAR_NAME, prelabel
-from dsops.prelabel import sidecar as sidecar_mod
+from dsops.formats import prelabel_sidecar as sidecar_mod
 
 W, H = 160, 120
 NAMES = ["drone1", "drone2", "drone3"]
@@ -247,7 +247,7 @@ def test_changed_image_is_not_matched(tmp_path):
 def test_cli_with_a_real_checkpoint(tmp_path, make_image, capsys, one_torch_thread):
     from dsops.cli import main
     from dsops.models import build_model
-    from dsops.train.checkpoint import save_checkpoint
+    from dsops.models.checkpoint import save_checkpoint
 
     model = build_model("adg-yolo", nc=3).eval()
     ckpt = tmp_path / "run" / "best.pt"

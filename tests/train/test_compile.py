@@ -6,7 +6,7 @@ import json
 
 import torch
 
-from dsops.train.checkpoint import load_model, read_checkpoint
+from dsops.models.checkpoint import load_model, read_checkpoint
 from dsops.train.config import TrainConfig
 from dsops.train.trainer import train
 from tests.train.test_trainer import TINY, _losses

@@ -12,7 +12,7 @@ import torch
 
 from dsops.cli import main
 from dsops.core.schema import validate
-from dsops.train.checkpoint import load_model, read_checkpoint
+from dsops.models.checkpoint import load_model, read_checkpoint
 from dsops.train.config import TrainConfig
 from dsops.train.trainer import Trainer, train
 

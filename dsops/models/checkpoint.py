@@ -8,7 +8,8 @@ Keys:
     epoch          last finished epoch (0-based); -1 before the first
     train_config   TrainConfig.to_dict()
     train_model    state_dict of the raw (non-EMA) weights, for resuming
-    optimizer, scheduler, ema ({"updates": n, ...}), rng (python, numpy, torch, cuda states), best_fitness,
+    optimizer, scheduler, ema ({"updates": n, ...}), rng (python, numpy, torch, cuda states: dsops.train.rng),
+    best_fitness,
     elapsed (seconds the run has trained so far, for time_budget),
     metrics (the epoch's validation metrics), run (run-record summary: precision, device, versions)
 Everything in it is a tensor, number, string, list, tuple or dict, so the safe unpickler accepts it.
@@ -17,14 +18,13 @@ from __future__ import annotations
 
 import io
 import os
-import random
 from pathlib import Path
 
-import numpy as np
 import torch
 
 from dsops.core.errors import DataError, UsageError
 from dsops.core.io import atomic_write_bytes
+from dsops.models.builder import build_model_from_config
 
 FORMAT = "dsops.checkpoint"
 FORMAT_VERSION = 1
@@ -55,8 +55,6 @@ def read_checkpoint(path: str | os.PathLike, map_location="cpu") -> dict:
 
 def load_model(path: str | os.PathLike, device: str | torch.device = "cpu", ema: bool = True):
     """-> (model in eval mode with the EMA weights, meta dict: names, epoch, model_config, train_config, metrics)."""
-    from dsops.models import build_model_from_config
-
     ckpt = read_checkpoint(path)
     model = build_model_from_config(ckpt["model_config"])
     model.load_state_dict(ckpt["model"] if ema else ckpt["train_model"])
@@ -65,30 +63,3 @@ def load_model(path: str | os.PathLike, device: str | torch.device = "cpu", ema:
                                       "best_fitness")}
     meta["path"] = str(path)
     return model, meta
-
-
-def rng_state() -> dict:
-    """Every global RNG, in a form the safe unpickler accepts (numpy's state as a tensor, not an ndarray)."""
-    kind, keys, pos, has_gauss, gauss = np.random.get_state()
-    state = {"python": random.getstate(), "torch": torch.get_rng_state(),
-             "numpy": {"kind": kind, "keys": torch.from_numpy(keys.astype(np.int64)), "pos": int(pos),
-                       "has_gauss": int(has_gauss), "gauss": float(gauss)}}
-    if torch.cuda.is_available():
-        state["cuda"] = torch.cuda.get_rng_state_all()
-    return state
-
-
-def set_rng_state(state: dict) -> None:
-    random.setstate(_tuplify(state["python"]))
-    torch.set_rng_state(state["torch"])
-    n = state["numpy"]
-    np.random.set_state((n["kind"], n["keys"].numpy().astype(np.uint32), n["pos"], n["has_gauss"], n["gauss"]))
-    if "cuda" in state and torch.cuda.is_available():
-        # one state per GPU the saving process saw; this machine may see fewer (a resume on 1 GPU of a run saved where
-        # 8 were visible) or more: restore the ones both have, leave the rest seeded
-        for i, gpu_state in enumerate(state["cuda"][: torch.cuda.device_count()]):
-            torch.cuda.set_rng_state(gpu_state, i)
-
-
-def _tuplify(x):
-    return tuple(_tuplify(v) for v in x) if isinstance(x, (list, tuple)) else x

@@ -1,4 +1,4 @@
-"""Re-ingest of pre-labelled files: each box's origin, told from the sidecar (dsops.prelabel.sidecar).
+"""Re-ingest of pre-labelled files: each box's origin, told from the sidecar (dsops.formats.prelabel_sidecar).
 
 Per annotation file the sidecar knows, against what the file holds now:
 
@@ -24,22 +24,15 @@ from pathlib import Path
 
 import numpy as np
 
+from dsops.core.geometry import box_iou
 from dsops.core.io import sha256_file
 from dsops.core.types import Box, Sample
-from dsops.prelabel import sidecar
+from dsops.formats import prelabel_sidecar as sidecar
 
 TAG_REVIEWED = "prelabel:reviewed"
 TAG_UNREVIEWED = "prelabel:unreviewed"
 EDIT_IOU = 0.3
 SAME_PX = 0.05
-
-
-def iou_matrix(a, b) -> np.ndarray:
-    from dsops.inference import box_iou
-
-    if not len(a) or not len(b):
-        return np.zeros((len(a), len(b)))
-    return box_iou(np.asarray(a, dtype=np.float64).reshape(-1, 4), np.asarray(b, dtype=np.float64).reshape(-1, 4))
 
 
 def match_boxes(current: list[tuple[str, tuple, bool]], written: list[dict]):
@@ -56,7 +49,7 @@ def match_boxes(current: list[tuple[str, tuple, bool]], written: list[dict]):
                 break
     left_c = [i for i in range(len(current)) if result[i] is None]
     left_w = sorted(free_w)
-    ious = iou_matrix([current[i][1] for i in left_c], [written[j]["xyxy"] for j in left_w])
+    ious = box_iou([current[i][1] for i in left_c], [written[j]["xyxy"] for j in left_w])
     pairs = sorted(((ious[a, b], a, b) for a in range(len(left_c)) for b in range(len(left_w))
                     if ious[a, b] >= EDIT_IOU), reverse=True)
     used_c, used_w = set(), set()
