@@ -42,10 +42,10 @@ def add_arguments(p) -> None:
 def run(args) -> int:
     import time
 
-    from dsops.commands.split import _progress
     from dsops.core.errors import UsageError
     from dsops.core.io import atomic_write_json
     from dsops.core.manifest import Manifest
+    from dsops.core.progress import progress_bar
     from dsops.curate import dedupe
     from dsops.similarity import duplicates, plant
 
@@ -57,7 +57,7 @@ def run(args) -> int:
             raise UsageError("--plant needs --plant-dir for the copies", fix="e.g. --plant-dir /tmp/planted")
         manifest, pairs = plant.plant(manifest, args.plant_dir, args.plant)
     t0 = time.perf_counter()
-    res = duplicates.find_duplicates(manifest, cfg, cache=args.cache or None, progress=_progress())
+    res = duplicates.find_duplicates(manifest, cfg, cache=args.cache or None, progress=progress_bar)
     doc = dedupe.dedupe_report(manifest, res, cfg, time.perf_counter() - t0)
     if pairs is not None:
         doc["planted"] = plant.recall(res.links(), manifest, pairs)

@@ -81,8 +81,7 @@ def run(args) -> int:
     from dataclasses import replace
     from pathlib import Path
 
-    from tqdm import tqdm
-
+    from dsops.core.progress import progress_bar
     from dsops.optics.camera import get_camera
     from dsops.deploy.detect import DetectConfig, RecordWriter, RunCounts, annotate, detect_stream, open_source
     from dsops.deploy.refine import RefineConfig
@@ -122,7 +121,7 @@ def run(args) -> int:
     counts = RunCounts(tracked=cfg.track)
     lat = []
     t_start = time.perf_counter()
-    bar = tqdm(total=total, unit="frame", desc="detect", disable=args.json)
+    bar = progress_bar(total=total, unit="frame", desc="detect", enabled=not args.json, leave=True)
     ok = False
     try:
         for rec in detect_stream(tap(frames), backend, cfg):

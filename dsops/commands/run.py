@@ -49,7 +49,7 @@ def run(args) -> int:
     logger.setLevel(logging.INFO)
     try:
         pipeline = load_pipeline(args.pipeline, workdir=args.workdir)
-        show = not (args.no_progress or args.json) and sys.stderr.isatty()
+        show = not (args.no_progress or args.json)  # off a terminal, bars become a line a minute
         # with --json, stdout carries one JSON document: what a stage prints (the trainer's epochs) goes to stderr
         with contextlib.redirect_stdout(sys.stderr) if args.json else contextlib.nullcontext():
             result = run_pipeline(pipeline, force=tuple(args.force), until=args.until, dry_run=args.dry_run,

@@ -63,17 +63,6 @@ def _config(args):
     return cfg
 
 
-def _progress():
-    import sys
-
-    from tqdm import tqdm
-
-    def bar(iterable, total=None, desc=""):
-        return tqdm(iterable, total=total, desc=desc, disable=not sys.stderr.isatty(), leave=False)
-
-    return bar
-
-
 def _leak_lines(doc: dict, shown: int = 20) -> list[str]:
     lines = [f"  {p['reason']:<5} d={p.get('distance', 0):<2} {p['split_a']}:{p['a']}  {p['split_b']}:{p['b']}"
              for p in doc["pairs"][:shown]]
@@ -91,6 +80,7 @@ def run(args) -> int:
     from dsops.core.errors import UsageError
     from dsops.core.io import atomic_write_json
     from dsops.core.manifest import Manifest
+    from dsops.core.progress import progress_bar
     from dsops.split.splitter import apply_list_splits, audit_split, split_manifest
 
     manifest = Manifest.read(args.manifest)
@@ -109,7 +99,7 @@ def run(args) -> int:
             raise UsageError("the manifest has no split to audit", file=args.manifest,
                              fix="pass the dataset's list files with --list train=... --list test=..., "
                                  "or split it first with `dsops split -o`")
-        doc = audit_split(manifest, cfg, cache=cache, progress=_progress())
+        doc = audit_split(manifest, cfg, cache=cache, progress=progress_bar)
         if args.report:
             atomic_write_json(args.report, doc)
         counts = ", ".join(f"{k} {v}" for k, v in doc["split_counts"].items())
@@ -119,7 +109,7 @@ def run(args) -> int:
         return 0 if doc["clean"] else 1
     if not args.output:
         raise UsageError("-o/--output is required to split", fix="e.g. -o data.split.jsonl (or --audit)")
-    out, report = split_manifest(manifest, cfg, cache=cache, progress=_progress())
+    out, report = split_manifest(manifest, cfg, cache=cache, progress=progress_bar)
     out.write(args.output)
     report_path = args.report or str(Path(args.output).with_suffix("")) + ".report.json"
     report.write(report_path)

@@ -16,6 +16,7 @@ from dsops.core.cpus import usable_cores
 from dsops.core.errors import DataError
 from dsops.core.image import read_image
 from dsops.core.manifest import Manifest
+from dsops.core.progress import progress_bar
 from dsops.core.types import Sample
 from dsops.data.letterbox import fit_long_side, pad_to_square, resize_to
 from dsops.data.mosaic import mosaic4
@@ -89,11 +90,8 @@ class DetectionDataset(Dataset):
             return 0
         todo = [i for i, c in enumerate(self._cache) if c is None]
         with ThreadPoolExecutor(max_workers=usable_cores()) as pool:
-            it = pool.map(self.load, todo)
-            if progress:
-                from tqdm import tqdm
-                it = tqdm(it, total=len(todo), desc="caching images", unit="img", leave=False)
-            for _ in it:
+            for _ in progress_bar(pool.map(self.load, todo), total=len(todo), desc="caching images", unit="img",
+                                  enabled=progress):
                 pass
         return sum(c[0].nbytes for c in self._cache)
 

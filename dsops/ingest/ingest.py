@@ -18,6 +18,7 @@ from dsops.core.boxrules import check_box
 from dsops.core.codes import Reporter, finding
 from dsops.core.io import sha256_file, sha256_json
 from dsops.core.manifest import Manifest
+from dsops.core.progress import progress_bar
 from dsops.core.types import SPLITS, SUBSETS, Box, Sample, Source
 from dsops import formats
 from dsops.formats.base import Entry, Layout, RawBox, dangling, dangling_message, inside, list_images
@@ -297,10 +298,7 @@ def _check_images(jobs, decode: bool, workers: int, progress: bool) -> list[imag
         return images.check(layout.root / entry.image, (layout.root, layout.images), decode=decode,
                             follow_links=layout.follow_links)
 
-    from tqdm import tqdm
-
-    bar = tqdm(total=len(jobs), desc="checking images", unit="img", disable=not progress or len(jobs) < 500,
-               leave=False)
+    bar = progress_bar(total=len(jobs), desc="checking images", unit="img", enabled=progress and len(jobs) >= 500)
     out = []
     with ThreadPoolExecutor(max_workers=workers) as pool:
         for info in pool.map(one, jobs):

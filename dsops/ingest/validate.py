@@ -9,6 +9,7 @@ from pathlib import Path
 from dsops.core.boxrules import check_box
 from dsops.core.codes import Reporter
 from dsops.core.manifest import Manifest
+from dsops.core.progress import progress_bar
 from dsops.ingest import images
 from dsops.ingest.report import DroppedBox, Quarantined, Report
 
@@ -40,12 +41,9 @@ def validate_manifest(manifest: Manifest, *, decode: bool = True, progress: bool
             return None
         return images.check(path, (roots[s.source], path.parent), decode=decode, follow_links=follow)
 
-    from tqdm import tqdm
-
     with ThreadPoolExecutor(max_workers=max(1, min(8, os.cpu_count() or 1))) as pool:
-        infos = list(tqdm(pool.map(one, manifest.samples), total=len(manifest.samples),
-                          desc="validating", unit="img", disable=not progress or len(manifest.samples) < 500,
-                          leave=False))
+        infos = list(progress_bar(pool.map(one, manifest.samples), total=len(manifest.samples), desc="validating",
+                                  unit="img", enabled=progress and len(manifest.samples) >= 500))
 
     for s, info in zip(manifest.samples, infos):
         reporter = Reporter(lambda f, src=s.source: report.findings.append((src, f)))

@@ -2,10 +2,11 @@
 from __future__ import annotations
 
 import logging
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable, Iterator, TypeVar
+
+from dsops.core.progress import progress_bar
 
 T = TypeVar("T")
 
@@ -19,8 +20,6 @@ class StageContext:
     log: logging.Logger = field(default_factory=lambda: logging.getLogger("dsops.stage"))
 
     def progress(self, iterable: Iterable[T], total: int | None = None, desc: str = "") -> Iterator[T]:
-        """A progress bar on stderr (off when stderr is no terminal or output is --json)."""
-        from tqdm import tqdm
-
-        return iter(tqdm(iterable, total=total, desc=f"{self.stage}: {desc}" if desc else self.stage,
-                         disable=not self.show_progress, file=sys.stderr, leave=False, dynamic_ncols=True))
+        """A progress bar on stderr (dsops.core.progress: plain lines off a terminal; none with --json)."""
+        return iter(progress_bar(iterable, total=total, desc=f"{self.stage}: {desc}" if desc else self.stage,
+                                 enabled=self.show_progress))

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from dsops.core.errors import UsageError
+from dsops.core.progress import progress_bar
 from dsops.inference import box_iou
 
 OK_IOU = 0.9
@@ -108,11 +109,7 @@ def measure(backend, manifest, samples, *, confs=(0.25,), iou: float = 0.7, max_
     unknown = sorted({n for n in names if n is not None and n not in manifest.classes})
     tallies = [Tally(c) for c in sorted(confs)]
     lo = min(confs)
-    it = samples
-    if progress:
-        from tqdm import tqdm
-
-        it = tqdm(samples, desc="prelabel benchmark", unit="img")
+    it = progress_bar(samples, desc="prelabel benchmark", unit="img", enabled=progress, leave=True)
     t0 = time.perf_counter()
     for s in it:
         rgb = read_image(manifest.image_path(s))

@@ -16,6 +16,7 @@ from pathlib import Path
 
 from dsops.core.errors import UsageError
 from dsops.core.io import sha256_bytes, sha256_file
+from dsops.core.progress import progress_bar
 from dsops.core.types import Box
 from dsops.formats import createml, voc, yolo
 from dsops.formats.base import is_image_name, list_images
@@ -129,11 +130,7 @@ def prelabel(images: str | os.PathLike, model: str | os.PathLike, fmt: str, out_
     if fmt == "yolo":  # names missing from classes.txt are appended (older files keep their ids)
         classes, classes_changed = _yolo_classes(out, written_names)
     written, skipped, n_boxes, n_empty = [], [], 0, 0
-    it = files
-    if progress:
-        from tqdm import tqdm
-
-        it = tqdm(files, desc="prelabel", unit="img")
+    it = progress_bar(files, desc="prelabel", unit="img", enabled=progress, leave=True)
     try:  # whatever is written is recorded, also when a later image fails
         for img_path in it:
             have = existing_annotation(img_path, out, fmt)

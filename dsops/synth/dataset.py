@@ -22,6 +22,7 @@ import numpy as np
 from dsops import __version__
 from dsops.core.errors import UsageError
 from dsops.core.io import atomic_write_json
+from dsops.core.progress import progress_bar
 from dsops.core.types import Box
 from dsops.optics.camera import PROFILES, Camera, get_camera, save_camera
 from dsops.optics.classes import CLASSES, GENERIC_WIDTH_RANGE, CLASS_WIDTHS
@@ -401,8 +402,6 @@ def _worker_init() -> None:
 def render_dataset(out_dir: str | os.PathLike, config: SynthConfig, *, workers: int = 1,
                    progress: bool = True) -> Path:
     """Render ``config`` into ``out_dir`` (created); returns the path of truth.json."""
-    from tqdm import tqdm
-
     out = Path(out_dir)
     for sub in ["images"] + (["annotations"] if "voc" in config.formats else []) + \
                (["labels"] if "yolo" in config.formats else []):
@@ -412,7 +411,7 @@ def render_dataset(out_dir: str | os.PathLike, config: SynthConfig, *, workers: 
     else:
         s = config.sequence
         tasks, fn, unit = [(config, out, c) for c in range(s.first_clip, s.first_clip + s.clips)], _clip_task, "clip"
-    bar = tqdm(total=len(tasks), unit=unit, desc="synth", disable=not progress)
+    bar = progress_bar(total=len(tasks), unit=unit, desc="synth", enabled=progress, leave=True)
     records = []
     if workers > 1:
         import multiprocessing as mp

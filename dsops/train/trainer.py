@@ -24,6 +24,7 @@ from dsops.core.cpus import cpu_has_amx, cpu_info, describe_cpu, usable_cores
 from dsops.core.errors import DataError, UsageError
 from dsops.core.io import atomic_write_json, atomic_write_text
 from dsops.core.manifest import Manifest
+from dsops.core.progress import progress_bar
 from dsops.data import DetectionDataset, build_loader
 from dsops.evaluate.metrics import confusion_matrix, evaluate, fitness, pr_at_max_f1
 from dsops.evaluate.predict import TorchBackend, autocast, predict
@@ -355,11 +356,9 @@ class Trainer:
         nb = len(self.loader)
         warmup_iters = max(round(cfg.warmup_epochs * nb), 100) if cfg.warmup_epochs > 0 else 0
         mean = torch.zeros(3, device=self.device)
-        bar = self.loader
-        if self.progress and self.dist.main:
-            from tqdm import tqdm
-            bar = tqdm(self.loader, total=nb, desc=f"epoch {epoch + 1}/{cfg.epochs}", unit="batch", leave=False,
-                       dynamic_ncols=True)
+        show = self.progress and self.dist.main
+        # a bar on a terminal; in a log file a line a minute instead of carriage returns (the epoch line follows)
+        bar = progress_bar(self.loader, total=nb, desc=f"epoch {epoch + 1}/{cfg.epochs}", unit="batch", enabled=show)
         self.optimizer.zero_grad(set_to_none=True)
         seen, t0 = 0, time.time()
         finite = torch.ones((), dtype=torch.bool, device=self.device)  # stays on the device: no read per step
@@ -389,7 +388,7 @@ class Trainer:
             seen += len(images) * self.dist.world
             if (i + 1) % CHECK_EVERY == 0 or i == nb - 1:
                 self._check_finite(finite, parts, epoch, i)
-            if bar is not self.loader and time.time() >= next_report:  # one read a second, not one a step
+            if show and time.time() >= next_report:  # one read a second, not one a step
                 next_report = time.time() + REPORT_EVERY_S
                 m = mean.tolist()
                 bar.set_postfix(box=f"{m[0]:.3f}", cls=f"{m[1]:.3f}", dfl=f"{m[2]:.3f}",

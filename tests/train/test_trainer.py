@@ -11,6 +11,7 @@ import pytest
 import torch
 
 from dsops.cli import main
+from dsops.core import progress
 from dsops.core.schema import validate
 from dsops.train.checkpoint import load_model, read_checkpoint
 from dsops.train.config import TrainConfig
@@ -61,6 +62,18 @@ def test_two_epoch_run_writes_every_artefact(synth_manifest, tmp_path):
     for line in lines[1:]:
         validate(json.loads(line), "predictions")
     assert len(lines) == 1 + 4
+
+
+def test_a_run_whose_stderr_is_no_terminal_writes_lines_not_bars(synth_manifest, tmp_path, capfd, monkeypatch):
+    # stderr here is a file, as under nohup or in CI: the bar must not redraw itself with carriage returns; the
+    # progress comes as whole lines (one a batch with LINE_EVERY_S 0) and the epoch line still reaches the log
+    monkeypatch.setattr(progress, "LINE_EVERY_S", 0.0)
+    run = tmp_path / "run"
+    train(TrainConfig(**{**TINY, "epochs": 1, "plots": False}), synth_manifest, run, progress=True)
+    out, err = capfd.readouterr()
+    assert "\r" not in out and "\r" not in err
+    assert "epoch 1/1: 1/2 batch (50%)" in err and "epoch 1/1: 2/2 batch (100%)" in err
+    assert "epoch 1/1  box " in out and "epoch 1/1  box " in (run / "train.log").read_text()
 
 
 class Interrupt(Exception):
