@@ -6,12 +6,13 @@
     def run(args) -> int: ...  # 0 ok, 1 data errors / failed checks; raise UsageError for 2
 
 Command modules import heavy libraries (torch, cv2, fiftyone) inside ``run`` only, so `dsops --help` stays fast.
+What they share (--json output, argument choices, config-over-flags) is ``dsops/commands/_common.py``; a module
+whose name starts with ``_`` is no command.
 """
 from __future__ import annotations
 
 import argparse
 import importlib
-import json
 import pkgutil
 import sys
 
@@ -37,19 +38,6 @@ def build_parser() -> argparse.ArgumentParser:
         mod.add_arguments(p)
         p.set_defaults(_run=mod.run)
     return parser
-
-
-def add_json_flag(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--json", action="store_true", help="print one JSON document on stdout instead of a summary")
-
-
-def emit(args, doc: dict, summary: str) -> None:
-    """Print ``doc`` as JSON when --json was given, else the human summary."""
-    if getattr(args, "json", False):
-        json.dump(doc, sys.stdout, indent=2, default=str)
-        sys.stdout.write("\n")
-    else:
-        print(summary)
 
 
 def main(argv: list[str] | None = None) -> int:

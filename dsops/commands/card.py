@@ -1,7 +1,7 @@
 """`dsops card`: write a data card (data_cards/NAME.md + plots) from a manifest and its reports."""
 from __future__ import annotations
 
-from dsops.cli import add_json_flag, emit
+from dsops.commands._common import add_json_flag, emit
 
 NAME = "card"
 HELP = "write a data card (Hugging Face-style YAML header, counts, sizes, leakage audit, limits) for a manifest"

@@ -1,7 +1,8 @@
 """`dsops convert`: write a manifest's images and boxes as an Ultralytics, VOC, YOLO, CreateML or COCO dataset."""
 from __future__ import annotations
 
-from dsops.cli import add_json_flag, emit
+from dsops.commands._common import add_format_arg, add_json_flag, add_split_arg, add_subset_arg, emit
+from dsops.formats.export import IMAGE_MODES
 
 NAME = "convert"
 HELP = "write a manifest as an Ultralytics / LabelImg VOC / LabelImg YOLO / CreateML / COCO dataset"
@@ -15,12 +16,12 @@ examples:
 
 def add_arguments(p) -> None:
     p.add_argument("manifest", help="manifest (.jsonl) written by dsops ingest")
-    p.add_argument("--to", required=True, choices=["ultralytics", "voc", "yolo", "createml", "coco"])
+    add_format_arg(p, "--to", writing=True, required=True)
     p.add_argument("out", help="output folder")
-    p.add_argument("--images", default="copy", choices=["copy", "hardlink", "symlink"],
+    p.add_argument("--images", default="copy", choices=IMAGE_MODES,
                    help="how images get into the output (default: copy)")
-    p.add_argument("--split", choices=["train", "val", "test"], help="only samples of this split")
-    p.add_argument("--subset", choices=["custom", "generalization"], help="only samples of this subset")
+    add_split_arg(p, help="only samples of this split")
+    add_subset_arg(p, help="only samples of this subset")
     add_json_flag(p)
 
 

@@ -1,7 +1,7 @@
 """`dsops dedupe`: exact and near-duplicate clusters and the duplicates whose boxes disagree."""
 from __future__ import annotations
 
-from dsops.cli import add_json_flag, emit
+from dsops.commands._common import add_dedupe_cache_arg, add_json_flag, emit
 
 NAME = "dedupe"
 HELP = "find exact and near-duplicate images (resized, recompressed, slightly cropped), clusters, label conflicts"
@@ -22,7 +22,6 @@ examples:
 
 
 def add_arguments(p) -> None:
-    from dsops.commands.split import DEFAULT_CACHE
     from dsops.similarity.duplicates import DedupeConfig
 
     d = DedupeConfig()
@@ -31,7 +30,7 @@ def add_arguments(p) -> None:
     p.add_argument("--threshold", type=int, default=d.threshold, help=f"hash distance of candidates (default {d.threshold})")
     p.add_argument("--no-verify", action="store_true", help="no geometric check: hash distance alone decides")
     p.add_argument("--min-inliers", type=int, default=d.min_inliers, help=f"inliers that confirm (default {d.min_inliers})")
-    p.add_argument("--cache", default=DEFAULT_CACHE, help=f"hash / pair-check cache (default {DEFAULT_CACHE}); '' for none")
+    add_dedupe_cache_arg(p)
     p.add_argument("--sheet", help="PNG of near-duplicate pairs side by side, least certain first")
     p.add_argument("--plant", type=int, default=0, metavar="N", help="add N planted copies and report the recall")
     p.add_argument("--plant-dir", help="folder for the planted copies (required with --plant)")

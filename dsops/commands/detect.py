@@ -1,7 +1,7 @@
 """`dsops detect`: detect, track (EKF) and range drones on an image, a folder, a video or a camera."""
 from __future__ import annotations
 
-from dsops.cli import add_json_flag, emit
+from dsops.commands._common import add_json_flag, add_width_arg, emit, flags_given, parse_widths
 from dsops.core.errors import UsageError
 
 NAME = "detect"
@@ -22,30 +22,11 @@ examples:
 """
 
 
-def parse_widths(items: list[str] | None) -> dict:
-    out = {}
-    for it in items or []:
-        name, sep, val = it.partition("=")
-        if not sep or not name:
-            raise UsageError(f"--width {it!r} is not CLASS=METRES", fix="e.g. --width drone3=0.30 (or drone=none)")
-        if val.strip().lower() in ("none", "unknown", ""):
-            out[name] = None
-            continue
-        try:
-            w = float(val)
-        except ValueError:
-            raise UsageError(f"--width {it!r}: {val!r} is not a number", fix="e.g. --width drone3=0.30") from None
-        if w <= 0:
-            raise UsageError(f"--width {it!r}: the width must be positive metres")
-        out[name] = w
-    return out
-
-
 def add_arguments(p) -> None:
     p.add_argument("source", help="image, folder of images, video file, or camera index (0, 1, ...)")
     p.add_argument("--model", required=True, help=".pt checkpoint, .onnx model, or .rknn model (on the board)")
     p.add_argument("--camera", help="camera profile (built-in name or YAML) for distances; none: no distances")
-    p.add_argument("--width", action="append", metavar="CLASS=M", help="physical width override (repeatable)")
+    add_width_arg(p)
     p.add_argument("--imgsz", type=int, help="network input size (default: the model's)")
     p.add_argument("--conf", type=float, default=0.25, help="confidence threshold (default 0.25)")
     p.add_argument("--iou", type=float, default=0.7, help="NMS IoU threshold (default 0.7)")
@@ -94,9 +75,9 @@ def run(args) -> int:
         from dsops.core.schema import load_config
 
         tracker = TrackerConfig.from_dict(load_config(args.tracker, "tracker") or {})
-    tracker = replace(tracker, n_init=args.n_init if args.n_init is not None else tracker.n_init,
-                      max_misses=args.max_misses if args.max_misses is not None else tracker.max_misses,
-                      ekf=replace(tracker.ekf, size_velocity=True) if args.size_velocity else tracker.ekf)
+    tracker = replace(tracker, **flags_given(args, ("n_init", "max_misses")))
+    if args.size_velocity:
+        tracker = replace(tracker, ekf=replace(tracker.ekf, size_velocity=True))
     cfg = DetectConfig(conf=args.conf, iou=args.iou, track=not args.no_track, tracker=tracker,
                        camera=camera, widths=parse_widths(args.width),
                        refine=RefineConfig(enabled=args.refine, fill=args.refine_fill, max_zoom=args.refine_max_zoom,

@@ -1,7 +1,7 @@
 """`dsops eval`: COCO mAP, P/R at max F1, per class and subset, speed, params, GFLOPs of a run or checkpoint."""
 from __future__ import annotations
 
-from dsops.cli import add_json_flag, emit
+from dsops.commands._common import add_json_flag, add_precision_arg, add_split_arg, add_subset_arg, emit
 
 NAME = "eval"
 HELP = "evaluate a run or checkpoint on a split: mAP50, mAP50-95, P, R per class and subset, speed, GFLOPs"
@@ -19,14 +19,14 @@ examples:
 def add_arguments(p) -> None:
     p.add_argument("target", metavar="RUN|WEIGHTS", help="run folder (uses best.pt) or a .pt checkpoint")
     p.add_argument("--manifest", help="split manifest (default: the one the run trained on)")
-    p.add_argument("--split", default="test", choices=["train", "val", "test"])
-    p.add_argument("--subset", choices=["custom", "generalization"])
+    add_split_arg(p, default="test")
+    add_subset_arg(p)
     p.add_argument("--imgsz", type=int, help="default: the training imgsz")
     p.add_argument("--conf", type=float, default=0.001)
     p.add_argument("--iou", type=float, default=0.7)
     p.add_argument("--batch", type=int, default=16)
     p.add_argument("--device", default="auto")
-    p.add_argument("--precision", default="fp32", choices=["auto", "fp32", "bf16", "fp16"])
+    add_precision_arg(p, default="fp32")
     p.add_argument("--out", help="folder for the report files (default: the run folder)")
     add_json_flag(p)
 

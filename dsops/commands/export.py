@@ -4,7 +4,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from dsops.cli import add_json_flag, emit
+from dsops.commands._common import add_head_arg, add_json_flag, add_split_arg, emit, merge_flags
 from dsops.core.errors import UsageError
 
 NAME = "export"
@@ -40,8 +40,7 @@ def add_arguments(parser) -> None:
     p.add_argument("weights", type=Path, help="a .pt written by `dsops train`, or its run folder")
     p.add_argument("-o", "--output", type=Path, required=True, help="the .onnx file to write")
     p.add_argument("--imgsz", type=int, default=640, help="static square input side (default 640)")
-    p.add_argument("--head", choices=("rknn", "decoded"), default="rknn",
-                   help="rknn: nine raw maps for the NPU; decoded: [1, 4 + nc, A] boxes and scores")
+    add_head_arg(p)
     p.add_argument("--opset", type=int, default=19)
     add_json_flag(p)
     p.set_defaults(_sub=_run_onnx)
@@ -59,7 +58,7 @@ def add_arguments(parser) -> None:
     g.add_argument("--calib-seed", type=int, help="seed of the draw (default 0)")
     g.add_argument("--calib-strategy", choices=("random", "stratified"),
                    help="random (default, as the paper) or stratified over classes, box sizes and brightness")
-    g.add_argument("--calib-split", choices=("train", "val", "test"), help="default val")
+    add_split_arg(g, "--calib-split", help="default val")
     g = q.add_argument_group("ONNX Runtime INT8")
     g.add_argument("--no-ort", action="store_true", help="skip the ONNX Runtime INT8 model")
     g.add_argument("--ort-calibration", choices=("minmax", "percentile", "entropy"))
@@ -80,7 +79,7 @@ def add_arguments(parser) -> None:
     g.add_argument("--rknn-analysis", action="store_true",
                    help="also run the toolkit's per-layer accuracy_analysis (rknn/error_analysis.txt)")
     g = q.add_argument_group("evaluation and gate")
-    g.add_argument("--eval-split", choices=("train", "val", "test"), help="default test")
+    add_split_arg(g, "--eval-split", help="default test")
     g.add_argument("--eval-limit", type=int, help="evaluate a seeded subset of N images (stated in the table)")
     g.add_argument("--max-map50-drop", type=float, help="mAP50 points INT8 may lose (default 1.0; see the gate above)")
     g.add_argument("--bootstrap", type=int, metavar="N",
@@ -107,15 +106,14 @@ def _run_onnx(args) -> int:
     return 0
 
 
-# (config section or None for the top level, config key, argparse dest) for flags that override the config file
+# the flags that override the config file: the argparse dest where it is the config key, else (key path, dest)
 FLAG_KEYS = (
-    (None, "imgsz", "imgsz"), ("calib", "count", "calib_count"), ("calib", "seed", "calib_seed"),
-    ("calib", "strategy", "calib_strategy"), ("calib", "split", "calib_split"),
-    ("ort", "calibration", "ort_calibration"), ("ort", "keep_float", "ort_keep_float"), ("ort", "silu", "ort_silu"),
-    ("rknn", "keep_float", "rknn_keep_float"), ("rknn", "algorithm", "rknn_algorithm"),
-    ("rknn", "hybrid", "rknn_hybrid"), ("rknn", "env", "rknn_env"), ("rknn", "python", "rknn_python"),
-    ("rknn", "timeout_s", "rknn_timeout"), (None, "eval_split", "eval_split"), (None, "eval_limit", "eval_limit"),
-    (None, "max_map50_drop", "max_map50_drop"), (None, "bootstrap_resamples", "bootstrap"),
+    "imgsz", ("calib.count", "calib_count"), ("calib.seed", "calib_seed"), ("calib.strategy", "calib_strategy"),
+    ("calib.split", "calib_split"), ("ort.calibration", "ort_calibration"), ("ort.keep_float", "ort_keep_float"),
+    ("ort.silu", "ort_silu"), ("rknn.keep_float", "rknn_keep_float"), ("rknn.algorithm", "rknn_algorithm"),
+    ("rknn.hybrid", "rknn_hybrid"), ("rknn.env", "rknn_env"), ("rknn.python", "rknn_python"),
+    ("rknn.timeout_s", "rknn_timeout"), "eval_split", "eval_limit", "max_map50_drop",
+    ("bootstrap_resamples", "bootstrap"),
 )
 
 
@@ -124,13 +122,7 @@ def config_from_args(args):
     from dsops.core.schema import load_config, validate
     from dsops.export.config import ExportConfig
 
-    d = (load_config(args.config, "stage-export") or {}) if args.config else {}
-    d = {k: (dict(v) if isinstance(v, dict) else v) for k, v in d.items()}
-
-    for section, key, flag in FLAG_KEYS:
-        value = getattr(args, flag)
-        if value is not None:
-            (d.setdefault(section, {}) if section else d)[key] = value
+    d = merge_flags(load_config(args.config, "stage-export") if args.config else None, args, FLAG_KEYS)
     for section, flag in (("ort", "no_ort"), ("rknn", "no_rknn")):
         if getattr(args, flag):
             d.setdefault(section, {})["enabled"] = False

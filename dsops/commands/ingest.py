@@ -1,7 +1,7 @@
 """`dsops ingest`: annotation sources -> manifest (JSON Lines) + validation report."""
 from __future__ import annotations
 
-from dsops.cli import add_json_flag, emit
+from dsops.commands._common import add_format_arg, add_json_flag, add_split_arg, add_subset_arg, emit
 
 NAME = "ingest"
 HELP = "read LabelImg VOC/YOLO/CreateML, Ultralytics, darknet or COCO annotations into a checked manifest"
@@ -27,16 +27,14 @@ accepted (no manifest is written then).
 def add_source_arguments(p) -> None:
     p.add_argument("sources", nargs="*", metavar="SOURCE",
                    help="annotation folder (voc, yolo, createml), data.yaml, darknet list file or COCO JSON")
-    p.add_argument("--format", default="auto",
-                   choices=["auto", "voc", "yolo", "createml", "ultralytics", "darknet", "coco"])
+    add_format_arg(p, default="auto")
     p.add_argument("--images", help="image folder (default: beside the annotations; darknet: the root to "
                                      "resolve list entries under)")
     p.add_argument("--classes", help="class-names file (YOLO classes.txt, darknet .names)")
     p.add_argument("--labels", help="darknet: folder of the YOLO label files")
-    p.add_argument("--subset", choices=["custom", "generalization"], help="subset tag for these sources")
-    p.add_argument("--split", choices=["train", "val", "test"],
-                   help="the split every image of these sources is in (a folder of train/ val/ test/ folders "
-                        "needs none: each folder's split is taken from its name)")
+    add_subset_arg(p, help="subset tag for these sources")
+    add_split_arg(p, help="the split every image of these sources is in (a folder of train/ val/ test/ folders "
+                          "needs none: each folder's split is taken from its name)")
     p.add_argument("--no-follow-links", dest="follow_links", action="store_false",
                    help="refuse files whose symlink leads out of the dataset root (default: follow links you made; "
                         "names written in annotation files never leave the root)")

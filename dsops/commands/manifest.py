@@ -1,7 +1,7 @@
 """`dsops manifest roots` / `dsops manifest relocate`: where a manifest's sources are, and pointing them elsewhere."""
 from __future__ import annotations
 
-from dsops.cli import add_json_flag, emit
+from dsops.commands._common import add_json_flag, emit
 from dsops.core.errors import UsageError
 
 NAME = "manifest"

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from dsops.cli import add_json_flag, emit
+from dsops.commands._common import add_head_arg, add_json_flag, emit
 from dsops.core.errors import UsageError
 
 NAME = "model"
@@ -47,8 +47,7 @@ def add_arguments(parser) -> None:
     p.add_argument("--nc", type=int, default=4, help="number of classes (default 4)")
     p.add_argument("--scale", help="scale letter instead of a name suffix")
     p.add_argument("--imgsz", type=int, default=640, help="static square input side (default 640)")
-    p.add_argument("--head", choices=("rknn", "decoded"), default="rknn",
-                   help="rknn: nine raw maps for the NPU (default); decoded: [1, 4 + nc, A] boxes and scores")
+    add_head_arg(p)
     p.add_argument("--opset", type=int, default=19, help="ONNX opset, 13..19 (default 19)")
     p.add_argument("--seed", type=int, default=0, help="weight initialisation seed (default 0)")
     add_json_flag(p)

@@ -1,7 +1,7 @@
 """`dsops prelabel`: a trained model writes LabelImg files for the images nobody has labelled yet."""
 from __future__ import annotations
 
-from dsops.cli import add_json_flag, emit
+from dsops.commands._common import add_json_flag, emit
 
 NAME = "prelabel"
 HELP = "pre-label images with a trained model as LabelImg VOC / YOLO / CreateML files (never overwrites)"

@@ -1,7 +1,7 @@
 """`dsops range`: similar-triangle monocular ranging: calibrate a camera profile, estimate a distance."""
 from __future__ import annotations
 
-from dsops.cli import add_json_flag, emit
+from dsops.commands._common import add_json_flag, add_width_arg, emit, parse_widths
 from dsops.core.errors import DataError, UsageError
 
 NAME = "range"
@@ -27,14 +27,14 @@ def add_arguments(p) -> None:
     c.add_argument("--offset", action="store_true",
                    help="also fit a constant pixel offset of the box width (a detector whose boxes are a few pixels "
                         "too tight or too loose); needs frames near and far")
-    c.add_argument("--width", action="append", metavar="CLASS=M", help="physical width override (repeatable)")
+    add_width_arg(c)
     c.add_argument("--out", help="where to write the calibrated profile (default: overwrite --camera if a file)")
     add_json_flag(c)
     e = sub.add_parser("estimate", help="distance of one box width")
     e.add_argument("--camera", required=True)
     e.add_argument("--cls", required=True)
     e.add_argument("--width-px", type=float, required=True)
-    e.add_argument("--width", action="append", metavar="CLASS=M")
+    add_width_arg(e)
     add_json_flag(e)
     t = sub.add_parser("classes", help="print the class width table")
     add_json_flag(t)
@@ -101,7 +101,6 @@ def _measurements(rows, base, model, imgsz=None):
 def run(args) -> int:
     from pathlib import Path
 
-    from dsops.commands.detect import parse_widths
     from dsops.optics.camera import PROFILES, get_camera, save_camera
     from dsops.optics.classes import CLASS_TABLE
     from dsops.deploy.ranging import Ranger, calibrate, class_widths

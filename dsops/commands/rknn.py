@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import sys
 
-from dsops.cli import add_json_flag, emit
+from dsops.commands._common import add_json_flag, emit
 
 NAME = "rknn"
 HELP = "create or inspect the isolated RKNN Toolkit 2 environment used by `dsops export int8`"

@@ -5,6 +5,8 @@ import contextlib
 import logging
 import sys
 
+from dsops.commands._common import add_json_flag, emit
+
 NAME = "run"
 HELP = "run a pipeline's stages, skipping those whose params, code and inputs are unchanged"
 DESCRIPTION = """Run the stages of a pipeline YAML in dependency order, like `dvc repro`.
@@ -24,8 +26,6 @@ exit status: 0 ok, 1 a stage failed, 2 the pipeline file is wrong. `dsops stages
 
 
 def add_arguments(parser) -> None:
-    from dsops.cli import add_json_flag
-
     parser.add_argument("pipeline", help="pipeline YAML (schemas/pipeline.schema.json)")
     parser.add_argument("--force", "-f", action="append", default=[], metavar="STAGE",
                         help="run STAGE even if unchanged (repeatable)")
@@ -37,7 +37,6 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    from dsops.cli import emit
     from dsops.pipeline import load_pipeline, run_pipeline
 
     handler = logging.StreamHandler(sys.stderr)

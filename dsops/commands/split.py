@@ -1,7 +1,8 @@
 """`dsops split`: subsets and leak-free train / val / test splits, or the leakage audit of an existing split."""
 from __future__ import annotations
 
-from dsops.cli import add_json_flag, emit
+from dsops.commands._common import add_dedupe_cache_arg, add_json_flag, emit, flags_given
+from dsops.core.types import SPLITS
 
 NAME = "split"
 HELP = "assign subsets and stratified, group-aware train/val/test splits; or audit a split for leakage"
@@ -24,8 +25,6 @@ examples:
   dsops split labelimg.jsonl --keep -o kept.jsonl               # keep that split; leakage is reported
 """
 
-DEFAULT_CACHE = ".dsops/cache/dedupe.json"
-
 
 def add_arguments(p) -> None:
     p.add_argument("manifest", help="manifest to split (.jsonl)")
@@ -33,8 +32,7 @@ def add_arguments(p) -> None:
     p.add_argument("--config", help="split config YAML (schemas/split-config.schema.json); default: the paper's")
     p.add_argument("--seed", type=int, help="override the config's seed")
     p.add_argument("--report", help="report to write (default: OUTPUT with .report.json; --audit: none)")
-    p.add_argument("--cache", default=DEFAULT_CACHE, help=f"perceptual-hash cache file (default {DEFAULT_CACHE}); "
-                                                          "'' for none")
+    add_dedupe_cache_arg(p)
     p.add_argument("--no-near", action="store_true", help="skip near duplicates (no image is read)")
     p.add_argument("--audit", action="store_true", help="audit the manifest's existing split instead of splitting")
     p.add_argument("--keep", action="store_true",
@@ -54,8 +52,7 @@ def _config(args):
     from dsops.split import load_split_config
 
     cfg = load_split_config(args.config)
-    if args.seed is not None:
-        cfg = replace(cfg, seed=args.seed)
+    cfg = replace(cfg, **flags_given(args, ("seed",)))
     if args.no_near:
         cfg = replace(cfg, near_duplicates=replace(cfg.near_duplicates, enabled=False))
     if args.keep:
@@ -90,7 +87,7 @@ def run(args) -> int:
         lists = {}
         for item in args.list:
             split, sep, path = item.partition("=")
-            if not sep or split not in ("train", "val", "test"):
+            if not sep or split not in SPLITS:
                 raise UsageError(f"--list {item!r} is not SPLIT=FILE", fix="e.g. --list test=drone-net/test.txt")
             lists[split] = path
         manifest = apply_list_splits(manifest, lists, args.root)

@@ -1,19 +1,18 @@
 """`dsops stages`: the stage kinds a pipeline can use, with their inputs, outputs and params schema."""
 from __future__ import annotations
 
+from dsops.commands._common import add_json_flag, emit
+
 NAME = "stages"
 HELP = "list the stage kinds a pipeline can use (inputs, outputs, params schema)"
 
 
 def add_arguments(parser) -> None:
-    from dsops.cli import add_json_flag
-
     parser.add_argument("kind", nargs="*", help="show only these kinds")
     add_json_flag(parser)
 
 
 def run(args) -> int:
-    from dsops.cli import emit
     from dsops.pipeline.registry import known_kinds, load_kind
 
     kinds = [load_kind(k) for k in (args.kind or known_kinds())]

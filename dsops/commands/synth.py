@@ -1,7 +1,7 @@
 """`dsops synth`: render synthetic drones with exact truth (VOC/YOLO + truth.json)."""
 from __future__ import annotations
 
-from dsops.cli import add_json_flag, emit
+from dsops.commands._common import add_json_flag, emit, merge_flags
 from dsops.core.errors import UsageError
 
 NAME = "synth"
@@ -61,9 +61,8 @@ def config_from_args(args):
     from dsops.core.schema import load_config
     from dsops.synth import SynthConfig
 
-    d = dict(load_config(args.config, "synth") or {}) if args.config else {}
-    if args.num_images is not None:
-        d["num_images"] = args.num_images
+    d = merge_flags(load_config(args.config, "synth") if args.config else None, args,
+                    ("num_images", "max_objects", "background_fraction", "pose", "seed"))
     if args.camera:
         d["camera"] = args.camera
     if args.imgsz:
@@ -83,9 +82,6 @@ def config_from_args(args):
             d["distance"][name] = _pair(rng, f"--distance {item!r}", "e.g. --distance drone2=0.5:5")
     if args.width_px:
         d["width_px"] = _pair(args.width_px, f"--width-px {args.width_px!r}", "e.g. --width-px 12:150")
-    for key in ("max_objects", "background_fraction", "pose", "seed"):
-        if getattr(args, key) is not None:
-            d[key] = getattr(args, key)
     if args.sequence:
         d["sequence"] = {"trajectory": args.sequence, "clips": args.clips, "frames": args.frames, "fps": args.fps,
                          "d0": args.d0, "d1": args.d1, "cls": args.cls}

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from dsops.cli import add_json_flag, emit
+from dsops.commands._common import add_json_flag, emit
 from dsops.core.errors import UsageError
 
 NAME = "tags"

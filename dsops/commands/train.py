@@ -1,7 +1,7 @@
 """`dsops train`: train a detector on a split manifest; a run folder with every artefact; --resume; torchrun."""
 from __future__ import annotations
 
-from dsops.cli import add_json_flag, emit
+from dsops.commands._common import add_json_flag, add_precision_arg, add_subset_arg, emit, flags_given
 
 NAME = "train"
 HELP = "train ADG-YOLO / YOLO11 / YOLOv8 on a split manifest (CPU, one GPU, or many through torchrun)"
@@ -35,11 +35,11 @@ def add_arguments(p) -> None:
     p.add_argument("--workers", type=int)
     p.add_argument("--device", help="auto | cpu | cuda | cuda:N")
     p.add_argument("--threads", type=int, help="torch threads per process (default: all cores / processes)")
-    p.add_argument("--precision", choices=["auto", "fp32", "bf16", "fp16"])
+    add_precision_arg(p)
     p.add_argument("--augment", help="augmentation pipeline YAML (default pipelines/augment/default.yaml)")
     p.add_argument("--seed", type=int)
     p.add_argument("--max-train-images", type=int, dest="max_train_images")
-    p.add_argument("--subset", choices=["custom", "generalization"])
+    add_subset_arg(p)
     p.add_argument("--close-mosaic", type=int, dest="close_mosaic")
     p.add_argument("--weights", help="initialise from this checkpoint's weights (fine-tuning; same model and classes)")
     p.add_argument("--cache", action="store_true", default=None, help="keep decoded images in RAM")
@@ -64,7 +64,7 @@ def run(args) -> int:
     from dsops.train.trainer import train
 
     if args.resume:
-        given = [k for k in OVERRIDES if getattr(args, k) is not None] + (["config"] if args.config else [])
+        given = [*flags_given(args, OVERRIDES)] + (["config"] if args.config else [])
         if given:
             raise UsageError(f"--resume continues the run with its saved config; drop {', '.join(given)}",
                              fix="start a new run (new --out) to change settings")
@@ -74,7 +74,7 @@ def run(args) -> int:
         if not args.manifest:
             raise UsageError("a manifest is required", fix="dsops train MANIFEST.jsonl --out RUN")
         cfg = TrainConfig.from_yaml(args.config) if args.config else TrainConfig()
-        cfg = cfg.replace(**{k: getattr(args, k) for k in OVERRIDES})
+        cfg = cfg.replace(**flags_given(args, OVERRIDES))
         manifest = args.manifest
     summary = train(cfg, manifest, args.out, resume=args.resume, progress=not args.no_progress)
     f = summary["final"]

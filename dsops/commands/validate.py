@@ -1,7 +1,7 @@
 """`dsops validate`: check annotation sources or an existing manifest; exit 1 when anything is an error."""
 from __future__ import annotations
 
-from dsops.cli import add_json_flag, emit
+from dsops.commands._common import add_json_flag, emit
 
 NAME = "validate"
 HELP = "check annotation sources (or a manifest against its files) and report every problem with a stable code"

@@ -5,7 +5,7 @@ import sys
 from pathlib import Path
 from urllib.parse import quote
 
-from dsops.cli import add_json_flag, emit
+from dsops.commands._common import add_json_flag, emit
 from dsops.core.errors import UsageError
 
 NAME = "view"

@@ -16,6 +16,8 @@ import numpy as np
 
 from dsops.inference.letterbox import Letterbox
 
+HEADS = ("rknn", "decoded")  # the exported head layouts, one entry point each (above)
+
 MAX_WH = 7680.0   # class offset for class-aware NMS in one pass: larger than any input side
 MAX_NMS = 30000   # candidates kept (by score) before NMS
 

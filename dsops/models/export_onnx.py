@@ -21,8 +21,8 @@ import torch
 from torch import nn
 
 from dsops.core.errors import UsageError
+from dsops.inference.postprocess import HEADS
 
-HEADS = ("rknn", "decoded")
 OPSET_MIN, OPSET_MAX = 13, 19  # RKNN Toolkit 2 accepts opsets up to 19
 INPUT_NAME = "images"
 

@@ -9,6 +9,8 @@ from dataclasses import asdict, dataclass
 from dsops.core.errors import UsageError
 from dsops.core.schema import load_config, validate
 
+PRECISIONS = ("auto", "fp32", "bf16", "fp16")  # the schema's enum; the CLI's --precision choices
+
 
 @dataclass
 class TrainConfig:
@@ -53,7 +55,7 @@ class TrainConfig:
     ema_tau: float = 2000.0
     # execution
     device: str = "auto"               # "auto" | "cpu" | "cuda" | "cuda:N"
-    precision: str = "auto"            # "auto" | "fp32" | "bf16" | "fp16"; auto: fp16 AMP on CUDA, bf16 on AMX CPUs
+    precision: str = "auto"            # one of PRECISIONS; auto: fp16 AMP on CUDA, bf16 on AMX CPUs
     channels_last: bool | None = None  # None: on with bf16/fp16; fp32 on the CPU: the layout a probe measures faster
     workers: int = 2
     threads: int | None = None         # torch intra-op threads (None: all cores of this process)
