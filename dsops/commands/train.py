@@ -42,7 +42,8 @@ def add_arguments(p) -> None:
     add_subset_arg(p)
     p.add_argument("--close-mosaic", type=int, dest="close_mosaic")
     p.add_argument("--weights", help="initialise from this checkpoint's weights (fine-tuning; same model and classes)")
-    p.add_argument("--cache", action="store_true", default=None, help="keep decoded images in RAM")
+    p.add_argument("--ram-cache", "--cache", dest="cache", action="store_true", default=None,
+                   help="keep decoded images in RAM (config cache: true; --cache is the old spelling)")
     p.add_argument("--exclude-unreviewed", action="store_true", default=None, dest="exclude_unreviewed",
                    help="leave out images pre-labelled by `dsops prelabel` that nobody reviewed")
     p.add_argument("--compile", action="store_true", default=None,

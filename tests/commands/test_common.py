@@ -9,10 +9,11 @@ import pytest
 from dsops import formats
 from dsops.cli import build_parser, main
 from dsops.commands._common import flags_given, merge_flags
+from dsops.commands.train import OVERRIDES
 from dsops.core.schema import load_schema
 from dsops.core.types import SPLITS, SUBSETS
 from dsops.inference.postprocess import HEADS
-from dsops.train.config import PRECISIONS
+from dsops.train.config import PRECISIONS, TrainConfig
 
 # which constant each option's choices must be, in every command that has the option
 SOURCES = {"--split": SPLITS, "--calib-split": SPLITS, "--eval-split": SPLITS, "--subset": SUBSETS,
@@ -86,6 +87,16 @@ def test_a_bad_choice_is_argparse_usage_error(argv, message, capsys):
     assert e.value.code == 2
     err = capsys.readouterr().err
     assert message in err and err.startswith("usage: dsops ")
+
+
+@pytest.mark.parametrize("flag", ["--ram-cache", "--cache"])
+def test_train_ram_cache_and_its_old_spelling_set_cache(flag):
+    args = build_parser().parse_args(["train", "m.jsonl", "--out", "r", flag])
+    assert args.cache is True
+    assert TrainConfig().replace(**flags_given(args, OVERRIDES)).cache is True
+    assert build_parser().parse_args(["train", "m.jsonl", "--out", "r"]).cache is None  # not given: the config's
+    action = next(a for path, opt, a in _options(build_parser()) if path == "dsops train" and opt == "--ram-cache")
+    assert action.option_strings == ["--ram-cache", "--cache"] and "--cache is the old spelling" in action.help
 
 
 def test_merge_flags_lays_given_flags_over_a_copy_of_the_config():
