@@ -1,7 +1,7 @@
 """`dsops dedupe`: exact and near-duplicate clusters and the duplicates whose boxes disagree."""
 from __future__ import annotations
 
-from dsops.cli import add_json_flag, emit
+from dsops.commands._common import add_dedupe_cache_arg, add_json_flag, emit
 
 NAME = "dedupe"
 HELP = "find exact and near-duplicate images (resized, recompressed, slightly cropped), clusters, label conflicts"
@@ -22,7 +22,6 @@ examples:
 
 
 def add_arguments(p) -> None:
-    from dsops.commands.split import DEFAULT_CACHE
     from dsops.similarity.duplicates import DedupeConfig
 
     d = DedupeConfig()
@@ -31,7 +30,7 @@ def add_arguments(p) -> None:
     p.add_argument("--threshold", type=int, default=d.threshold, help=f"hash distance of candidates (default {d.threshold})")
     p.add_argument("--no-verify", action="store_true", help="no geometric check: hash distance alone decides")
     p.add_argument("--min-inliers", type=int, default=d.min_inliers, help=f"inliers that confirm (default {d.min_inliers})")
-    p.add_argument("--cache", default=DEFAULT_CACHE, help=f"hash / pair-check cache (default {DEFAULT_CACHE}); '' for none")
+    add_dedupe_cache_arg(p)
     p.add_argument("--sheet", help="PNG of near-duplicate pairs side by side, least certain first")
     p.add_argument("--plant", type=int, default=0, metavar="N", help="add N planted copies and report the recall")
     p.add_argument("--plant-dir", help="folder for the planted copies (required with --plant)")
@@ -42,10 +41,10 @@ def add_arguments(p) -> None:
 def run(args) -> int:
     import time
 
-    from dsops.commands.split import _progress
     from dsops.core.errors import UsageError
     from dsops.core.io import atomic_write_json
     from dsops.core.manifest import Manifest
+    from dsops.core.progress import progress_bar
     from dsops.curate import dedupe
     from dsops.similarity import duplicates, plant
 
@@ -57,7 +56,7 @@ def run(args) -> int:
             raise UsageError("--plant needs --plant-dir for the copies", fix="e.g. --plant-dir /tmp/planted")
         manifest, pairs = plant.plant(manifest, args.plant_dir, args.plant)
     t0 = time.perf_counter()
-    res = duplicates.find_duplicates(manifest, cfg, cache=args.cache or None, progress=_progress())
+    res = duplicates.find_duplicates(manifest, cfg, cache=args.cache or None, progress=progress_bar)
     doc = dedupe.dedupe_report(manifest, res, cfg, time.perf_counter() - t0)
     if pairs is not None:
         doc["planted"] = plant.recall(res.links(), manifest, pairs)

@@ -1,7 +1,8 @@
 """`dsops split`: subsets and leak-free train / val / test splits, or the leakage audit of an existing split."""
 from __future__ import annotations
 
-from dsops.cli import add_json_flag, emit
+from dsops.commands._common import add_dedupe_cache_arg, add_json_flag, emit, flags_given
+from dsops.core.types import SPLITS
 
 NAME = "split"
 HELP = "assign subsets and stratified, group-aware train/val/test splits; or audit a split for leakage"
@@ -24,8 +25,6 @@ examples:
   dsops split labelimg.jsonl --keep -o kept.jsonl               # keep that split; leakage is reported
 """
 
-DEFAULT_CACHE = ".dsops/cache/dedupe.json"
-
 
 def add_arguments(p) -> None:
     p.add_argument("manifest", help="manifest to split (.jsonl)")
@@ -33,8 +32,7 @@ def add_arguments(p) -> None:
     p.add_argument("--config", help="split config YAML (schemas/split-config.schema.json); default: the paper's")
     p.add_argument("--seed", type=int, help="override the config's seed")
     p.add_argument("--report", help="report to write (default: OUTPUT with .report.json; --audit: none)")
-    p.add_argument("--cache", default=DEFAULT_CACHE, help=f"perceptual-hash cache file (default {DEFAULT_CACHE}); "
-                                                          "'' for none")
+    add_dedupe_cache_arg(p)
     p.add_argument("--no-near", action="store_true", help="skip near duplicates (no image is read)")
     p.add_argument("--audit", action="store_true", help="audit the manifest's existing split instead of splitting")
     p.add_argument("--keep", action="store_true",
@@ -54,24 +52,12 @@ def _config(args):
     from dsops.split import load_split_config
 
     cfg = load_split_config(args.config)
-    if args.seed is not None:
-        cfg = replace(cfg, seed=args.seed)
+    cfg = replace(cfg, **flags_given(args, ("seed",)))
     if args.no_near:
         cfg = replace(cfg, near_duplicates=replace(cfg.near_duplicates, enabled=False))
     if args.keep:
         cfg = replace(cfg, keep=True)
     return cfg
-
-
-def _progress():
-    import sys
-
-    from tqdm import tqdm
-
-    def bar(iterable, total=None, desc=""):
-        return tqdm(iterable, total=total, desc=desc, disable=not sys.stderr.isatty(), leave=False)
-
-    return bar
 
 
 def _leak_lines(doc: dict, shown: int = 20) -> list[str]:
@@ -91,6 +77,7 @@ def run(args) -> int:
     from dsops.core.errors import UsageError
     from dsops.core.io import atomic_write_json
     from dsops.core.manifest import Manifest
+    from dsops.core.progress import progress_bar
     from dsops.split.splitter import apply_list_splits, audit_split, split_manifest
 
     manifest = Manifest.read(args.manifest)
@@ -100,7 +87,7 @@ def run(args) -> int:
         lists = {}
         for item in args.list:
             split, sep, path = item.partition("=")
-            if not sep or split not in ("train", "val", "test"):
+            if not sep or split not in SPLITS:
                 raise UsageError(f"--list {item!r} is not SPLIT=FILE", fix="e.g. --list test=drone-net/test.txt")
             lists[split] = path
         manifest = apply_list_splits(manifest, lists, args.root)
@@ -109,7 +96,7 @@ def run(args) -> int:
             raise UsageError("the manifest has no split to audit", file=args.manifest,
                              fix="pass the dataset's list files with --list train=... --list test=..., "
                                  "or split it first with `dsops split -o`")
-        doc = audit_split(manifest, cfg, cache=cache, progress=_progress())
+        doc = audit_split(manifest, cfg, cache=cache, progress=progress_bar)
         if args.report:
             atomic_write_json(args.report, doc)
         counts = ", ".join(f"{k} {v}" for k, v in doc["split_counts"].items())
@@ -119,7 +106,7 @@ def run(args) -> int:
         return 0 if doc["clean"] else 1
     if not args.output:
         raise UsageError("-o/--output is required to split", fix="e.g. -o data.split.jsonl (or --audit)")
-    out, report = split_manifest(manifest, cfg, cache=cache, progress=_progress())
+    out, report = split_manifest(manifest, cfg, cache=cache, progress=progress_bar)
     out.write(args.output)
     report_path = args.report or str(Path(args.output).with_suffix("")) + ".report.json"
     report.write(report_path)

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field, replace
 
 SUBSETS = ("custom", "generalization")
 SPLITS = ("train", "val", "test")
+HEADS = ("rknn", "decoded")  # the exported detection heads: nine raw maps for the NPU, or decoded boxes + scores
 
 
 @dataclass(frozen=True)

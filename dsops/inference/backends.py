@@ -27,9 +27,6 @@ from dsops.core.errors import DataError, UsageError
 from dsops.inference.letterbox import Letterbox, letterbox, to_input_tensor
 from dsops.inference.postprocess import Detections, postprocess_decoded, postprocess_rknn
 
-HEADS = ("decoded", "rknn")
-
-
 def _hw(imgsz) -> tuple[int, int]:
     if isinstance(imgsz, int):
         return imgsz, imgsz

@@ -5,6 +5,7 @@ import time
 
 from dsops.core.image import read_image
 from dsops.core.manifest import Manifest
+from dsops.core.progress import progress_bar
 from dsops.core.types import Sample
 from dsops.inference.backends import Backend
 from dsops.inference.letterbox import letterbox
@@ -20,10 +21,7 @@ def predict(backend: Backend, manifest: Manifest, samples: list[Sample], conf: f
 
     out: dict[str, Detections] = {}
     t_pre = t_inf = t_post = 0.0
-    chunks = range(0, len(samples), batch)
-    if progress:
-        from tqdm import tqdm
-        chunks = tqdm(chunks, desc="predict", unit="batch", leave=False)
+    chunks = progress_bar(range(0, len(samples), batch), desc="predict", unit="batch", enabled=progress)
     for start in chunks:
         part = samples[start:start + batch]
         t0 = time.perf_counter()

@@ -18,6 +18,7 @@ import numpy as np
 
 from dsops.core.errors import UsageError
 from dsops.core.geometry import box_iou
+from dsops.core.progress import progress_bar
 
 OK_IOU = 0.9
 MATCH_IOU = 0.5
@@ -108,11 +109,7 @@ def measure(backend, manifest, samples, *, confs=(0.25,), iou: float = 0.7, max_
     unknown = sorted({n for n in names if n is not None and n not in manifest.classes})
     tallies = [Tally(c) for c in sorted(confs)]
     lo = min(confs)
-    it = samples
-    if progress:
-        from tqdm import tqdm
-
-        it = tqdm(samples, desc="prelabel benchmark", unit="img")
+    it = progress_bar(samples, desc="prelabel benchmark", unit="img", enabled=progress, leave=True)
     t0 = time.perf_counter()
     for s in it:
         rgb = read_image(manifest.image_path(s))
