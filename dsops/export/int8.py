@@ -3,8 +3,9 @@
 Steps (each a function elsewhere in dsops.export; this module only orders them and writes the artefacts):
   1. FP32 ONNX with the rknn head (dsops.models.export_onnx), static 1x3xIMGSZxIMGSZ.
   2. Calibration list from the validation split (calibration.py), letterboxed as at inference (inputs.py).
-  3. Evaluation images (test split, or a seeded subset) through ORT FP32, ORT INT8 and the RKNN simulator; every
-     backend's raw outputs go through the same dsops.inference.postprocess_rknn and dsops.evaluate.evaluate.
+  3. Evaluation images (test split, or a seeded subset) through ORT FP32 and ORT INT8 (dsops.inference.OnnxBackend)
+     and the RKNN simulator (inside the toolkit's environment); every raw output goes through the same rknn-head
+     post-processing (Backend.postprocess) and dsops.evaluate.evaluate.
   4. Per-output cosine vs FP32 on held-out images (never calibration images), latency, sizes.
   5. export.json (schemas/export-manifest.schema.json) and MODEL_CARD.md; the gate decides the exit status.
 """
