@@ -22,7 +22,7 @@ import numpy as np
 
 from dsops.core.errors import UsageError
 from dsops.deploy.detect import DetectConfig, Frame, detect_stream
-from dsops.deploy.metrics import id_switches, match_truth
+from dsops.deploy.metrics import id_switches, match_truth, range_error_stats
 from dsops.inference import Backend
 from dsops.deploy.tracker import TrackerConfig
 from dsops.optics.camera import get_camera
@@ -135,19 +135,6 @@ def run_flight(backend: Backend, cfg: FlightsConfig, name: str) -> dict:
     return _summary(cfg, name, s, truth)
 
 
-def _range_errors(errors: list, edges) -> dict:
-    def stats(e):
-        e = np.asarray(e, np.float64)
-        return {"n": int(len(e)), "mean_rel_error": float(e.mean()) if len(e) else None,
-                "p95_rel_error": float(np.percentile(e, 95)) if len(e) else None}
-
-    d = np.array([t for t, _ in errors]).reshape(-1)
-    e = np.array([r for _, r in errors]).reshape(-1)
-    bands = [{"from_m": float(lo), "to_m": float(hi), **stats(e[(d >= lo) & (d < hi)])}
-             for lo, hi in zip(edges[:-1], edges[1:])]
-    return {**stats(e), "bands": [b for b in bands if b["n"]]}
-
-
 def _summary(cfg: FlightsConfig, name: str, s: _Score, truth: list) -> dict:
     dist = [o.distance_m for objs in truth for o in objs]
     width = [o.box.xyxy[2] - o.box.xyxy[0] for objs in truth for o in objs]
@@ -159,7 +146,7 @@ def _summary(cfg: FlightsConfig, name: str, s: _Score, truth: list) -> dict:
             "reported": s.reported, "extra_objects": s.reported - s.found,
             "extra_per_true": (s.reported - s.found) / max(s.true, 1), "coasting": s.coasting,
             "tracks": len({i for a in s.assign for i in a.values()}), "id_switches": id_switches(s.assign),
-            "range": _range_errors(s.errors, cfg.bands_m), "latency_ms_mean": lat,
+            "range": range_error_stats(s.errors, cfg.bands_m), "latency_ms_mean": lat,
             "fps": 1000.0 / lat if lat else None, "series": s.series}
 
 
@@ -176,8 +163,8 @@ def evaluate_flights(backend: Backend, cfg: FlightsConfig = FlightsConfig(), *, 
     frames = sum(f["frames"] for f in flights)
     lat = sum(f["latency_ms_mean"] * f["frames"] for f in flights) / frames
     overall = {"true_objects": true, "detection_rate": found / max(true, 1), "extra_per_true": extra / max(true, 1),
-               "id_switches": sum(f["id_switches"] for f in flights), "range": _range_errors(errors, cfg.bands_m),
-               "fps": 1000.0 / lat}
+               "id_switches": sum(f["id_switches"] for f in flights),
+               "range": range_error_stats(errors, cfg.bands_m), "fps": 1000.0 / lat}
     by = {"all": overall, **{f["name"]: f for f in flights}}
     goals = []
     for metric, where, op, target in GOALS:

@@ -63,3 +63,21 @@ def mean_relative_error(real, measured) -> float:
     """mean |d_real - d_mea| / d_real, the paper's ranging metric."""
     real, measured = np.asarray(real, np.float64), np.asarray(measured, np.float64)
     return float(np.mean(np.abs(real - measured) / real))
+
+
+def range_error_stats(errors: list, edges) -> dict:
+    """``errors``: (true distance, relative error) pairs -> their count, mean and P95, over all and per band of
+    true distance (``edges``: increasing; each band holds lo <= d < hi, the last one its upper edge too, as in
+    numpy.histogram). Bands without a pair are left out."""
+    def stats(e):
+        e = np.asarray(e, np.float64)
+        return {"n": int(len(e)), "mean_rel_error": float(e.mean()) if len(e) else None,
+                "p95_rel_error": float(np.percentile(e, 95)) if len(e) else None}
+
+    d = np.array([t for t, _ in errors], np.float64).reshape(-1)
+    e = np.array([r for _, r in errors], np.float64).reshape(-1)
+    last = len(edges) - 2
+    bands = [{"from_m": float(lo), "to_m": float(hi),
+              **stats(e[(d >= lo) & ((d < hi) if i < last else (d <= hi))])}
+             for i, (lo, hi) in enumerate(zip(edges[:-1], edges[1:]))]
+    return {**stats(e), "bands": [b for b in bands if b["n"]]}

@@ -8,7 +8,6 @@ scheduler and every RNG state. Resuming a killed run therefore redoes the interr
 from __future__ import annotations
 
 import contextlib
-import math
 import os
 import random
 import time
@@ -23,7 +22,7 @@ from dsops.augment.pipeline import serialize
 from dsops.core.cpus import cpu_info, describe_cpu, usable_cores
 from dsops.core.device import autocast, resolve_device, resolve_precision
 from dsops.core.errors import DataError, UsageError
-from dsops.core.io import atomic_write_json, atomic_write_text
+from dsops.core.io import atomic_write_json, atomic_write_text, jsonable
 from dsops.core.manifest import Manifest
 from dsops.core.progress import progress_bar
 from dsops.data import DetectionDataset, build_loader
@@ -410,7 +409,7 @@ class Trainer:
                 "train_model": unwrap(self.model).state_dict(), "optimizer": self.optimizer.state_dict(),
                 "scheduler": self.scheduler.state_dict(), "scaler": self.scaler.state_dict(),
                 "ema": self.ema.state_dict(), "rng": rng, "best_fitness": self.best_fitness, "elapsed": self.elapsed,
-                "metrics": _jsonable(metrics), "run": self.record_summary()}
+                "metrics": jsonable(metrics), "run": self.record_summary()}
         save_checkpoint(self.run_dir / "last.pt", ckpt)
         if is_best:
             save_checkpoint(self.run_dir / "best.pt", ckpt)
@@ -477,18 +476,6 @@ def _epoch_line(r: dict, epochs: int) -> str:
              f"mAP50-95 {r['metrics/mAP50-95']:.3f}")
     return (f"epoch {int(r['epoch']) + 1}/{epochs}  box {r['train/box']:.3f} cls {r['train/cls']:.3f} "
             f"dfl {r['train/dfl']:.3f}  lr {r['lr/pg1']:.5f}  {r['img_s']:.1f} img/s  {r['time']:.0f}s{m}")
-
-
-def _jsonable(x):
-    if isinstance(x, dict):
-        return {k: _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, (np.floating, np.integer)):
-        return x.item()
-    if isinstance(x, float) and math.isnan(x):
-        return None
-    return x
 
 
 def train(cfg: TrainConfig, manifest: str | os.PathLike, run_dir: str | os.PathLike, *, resume: bool = False,
