@@ -20,8 +20,12 @@ class ThresholdBackend(Backend):
     def __init__(self, side=640):
         self.names, self.imgsz = ["drone1"], (side, side)
 
+    def mask(self, img_lb):
+        """The input pixels that belong to the target."""
+        return img_lb[..., 0] > 128
+
     def raw(self, img_lb):
-        ys, xs = np.nonzero(img_lb[..., 0] > 128)
+        ys, xs = np.nonzero(self.mask(img_lb))
         if not len(xs):
             return np.zeros((1, 5, 0), np.float32)
         x1, x2, y1, y2 = xs.min(), xs.max() + 1.0, ys.min(), ys.max() + 1.0
