@@ -130,6 +130,34 @@ def test_range_error_stats_bands_include_the_top_edge():
     assert range_error_stats([], [0.0, 1.0]) == {"n": 0, "mean_rel_error": None, "p95_rel_error": None, "bands": []}
 
 
+def test_range_eval_stage_with_a_model_file(tmp_path):
+    """The stage on an untrained ADG-YOLO exported to ONNX at 128 px, one flight at 1 fps: the plumbing (load,
+    report, table, plot, summary), not accuracy."""
+    from dsops.models import build_model, export_onnx
+    from dsops.pipeline.context import StageContext
+    from dsops.pipeline.registry import load_kind
+
+    model = tmp_path / "m.onnx"
+    export_onnx(build_model("adg-yolo", nc=4).eval(), model, imgsz=128, head="decoded",
+                names=["drone1", "drone2", "drone3", "drone"])
+    kind = load_kind("range_eval")
+    params = {"flights": [dict(FAR.__dict__)], "fps": 1.0, "refine": True, "calibrate": 2}
+    validate(params, kind.params_schema)
+    kind.check(params, {"model": model})
+    outputs = {"report": tmp_path / "out" / "report.json", "plot": tmp_path / "out" / "ranging.png",
+               "table": tmp_path / "out" / "table.txt"}
+    outputs["report"].parent.mkdir()
+    context = StageContext("range_eval", tmp_path, outputs, show_progress=False)
+    summary = kind.run(params, {"model": model}, outputs, context=context)
+    report = json.loads(outputs["report"].read_text())
+    validate(report, "range-eval")
+    assert report["backend"] == "onnx" and report["model"] == "m.onnx" and report["rows"][0]["frames"] == 5
+    assert outputs["table"].read_text().splitlines() == table_lines(report)
+    assert outputs["plot"].stat().st_size > 10_000
+    assert summary["frames"] == 5 and set(summary["mean_rel_error"]["2-50 m"]) >= {"model-raw", "zoom-ekf-sv"}
+    json.dumps(summary, allow_nan=False)
+
+
 def test_plot_with_refined_and_calibrated_columns(tmp_path):
     cfg = RangingConfig(flights=(FAR,), fps=2.0, refine=True, calibrate=3)
     report = evaluate_ranging(cfg, ContrastBackend())

@@ -24,6 +24,7 @@ def _bindings() -> dict:
     from dsops.similarity.duplicates import DedupeConfig
     from dsops.curate.tags import apply_tags
     from dsops.deploy.flights import FlightsConfig
+    from dsops.deploy.ranging_eval import RangingConfig
     from dsops.evaluate.run import evaluate_weights
     from dsops.export.config import ExportConfig
     from dsops.ingest.ingest import IngestConfig, ingest
@@ -40,6 +41,7 @@ def _bindings() -> dict:
             "split": [(None, SplitConfig)], "synth": [(None, SynthConfig)],
             "tags": [(("drop_excluded",), apply_tags)],
             "prelabel": [(("conf", "iou", "max_det", "imgsz"), prelabel)],
+            "range_eval": [(None, RangingConfig)],
             "train": [(None, TrainConfig)], "validate": [(("decode",), validate_manifest)]}
 
 
