@@ -1,6 +1,7 @@
 # The detector for the model-* / zoom-* columns of benchmarks/ranging.py: ADG-YOLO at 640 on 2400 renders of the
 # `synth` camera (1920x1080, 2.9 um pitch, 12 mm), drones 40-1750 px wide (log-uniform depth), half random
-# pose, half facing the camera; one 11-epoch run, about 90 minutes on 2 CPU cores. The data, as run here:
+# pose, half facing the camera; one 11-epoch run, about 90 minutes on 2 CPU cores. pipelines/ranging.yaml runs
+# the commands below as one pipeline (with precision auto). The data, as run here:
 #   dsops synth runs/rng/data-random --camera synth -n 1400 --classes drone1,drone2,drone3 --max-objects 2 \
 #       --pose random --width-px 40:1750 --formats voc --seed 11
 #   dsops synth runs/rng/data-fixed  --camera synth -n 1000 --classes drone1,drone2,drone3 --max-objects 2 \
