@@ -10,8 +10,8 @@
 # detector + EKF = sim-ekf, raw boxes = model-raw, EKF with size velocity = model-ekf-sv, --refine = zoom-raw /
 # zoom-ekf-sv, f/s calibrated from 8 frames = zoom-cal.
 #
-# Wall time on 2 CPU cores. Measured (2026-12-15, the recipe's header): training 88 min, on an Intel CPU with AMX
-# running bf16. The rest is estimated, not measured as a whole: synth 4-7 min (2400 renders at 5.7 img/s measured
+# Wall time on 2 CPU cores. Measured (2026-12-15, the recipe's header): training 88 min in bf16 (the record does not
+# name the CPU; bf16 at that rate points to one with AMX). The rest is estimated, not measured as a whole: synth 4-7 min (2400 renders at 5.7 img/s measured
 # with 2 workers on a busy 2-core AMD EPYC), ingest + split about 1 min, range_eval about 12 min (1535 frames at
 # ~0.45 s: the README's 224 ms whole frame + ~200 ms refinement, + rendering) -> about 1 h 45 min in all on the
 # AMX machine. This pipeline was NOT run end to end here (no CPU to spare when it was written): `dsops run
