@@ -24,13 +24,8 @@ from pathlib import Path
 import numpy as np
 
 from dsops.core.errors import DataError, UsageError
-from dsops.inference.letterbox import Letterbox, letterbox, to_input_tensor
+from dsops.inference.letterbox import Letterbox, input_hw, letterbox, to_input_tensor
 from dsops.inference.postprocess import Detections, postprocess_decoded, postprocess_rknn
-
-def _hw(imgsz) -> tuple[int, int]:
-    if isinstance(imgsz, int):
-        return imgsz, imgsz
-    return int(imgsz[0]), int(imgsz[1])
 
 
 class Backend:
@@ -88,7 +83,7 @@ class TorchBackend(Backend):
 
         self.model, self.device, self.precision = model, torch.device(device), precision
         self.channels_last = precision != "fp32" if channels_last is None else channels_last
-        self.names, self.imgsz, self.meta = list(names), _hw(imgsz), meta or {}
+        self.names, self.imgsz, self.meta = list(names), input_hw(imgsz), meta or {}
 
     @classmethod
     def load(cls, path: str | os.PathLike, imgsz=None, device="cpu", precision: str = "fp32",
@@ -155,7 +150,7 @@ class OnnxBackend(Backend):
         batch, *shape = self.input.shape[:1] + self.input.shape[2:]
         fixed = tuple(shape) if all(isinstance(v, int) for v in shape) else None
         self.fixed_batch = batch if isinstance(batch, int) else None
-        self.imgsz = _hw(imgsz or meta.get("imgsz") or fixed or 640)
+        self.imgsz = input_hw(imgsz or meta.get("imgsz") or fixed or 640)
         if fixed and self.imgsz != fixed:
             raise UsageError(f"{path} has a fixed input of {fixed[1]}x{fixed[0]}, not {self.imgsz[1]}x{self.imgsz[0]}",
                              fix="drop --imgsz or re-export at that size")
@@ -196,7 +191,7 @@ class RknnLiteBackend(Backend):
             raise UsageError(f"unknown NPU core mask {core_mask!r}", fix=f"use one of {', '.join(RKNN_CORE_MASKS)}")
         record = export_record(Path(path))
         self.names = list(names or (record.get("source") or {}).get("names") or [])
-        self.imgsz = _hw(imgsz or (record.get("config") or {}).get("imgsz") or 640)
+        self.imgsz = input_hw(imgsz or (record.get("config") or {}).get("imgsz") or 640)
         self.rknn = RKNNLite()
         if self.rknn.load_rknn(str(path)) != 0:
             raise UsageError(f"rknn-toolkit-lite2 could not load {path} (see its log above)",

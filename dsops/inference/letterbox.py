@@ -33,7 +33,8 @@ class Letterbox:
         return out
 
 
-def _hw(imgsz: int | tuple[int, int]) -> tuple[int, int]:
+def input_hw(imgsz: int | tuple[int, int]) -> tuple[int, int]:
+    """An input size (one side, or (h, w)) -> (h, w)."""
     return (imgsz, imgsz) if isinstance(imgsz, int) else (int(imgsz[0]), int(imgsz[1]))
 
 
@@ -48,7 +49,7 @@ def letterbox(img: np.ndarray, imgsz: int | tuple[int, int] = 640, pad_value: in
 
     if img.ndim != 3 or img.shape[2] != 3:
         raise ValueError(f"letterbox expects an (H, W, 3) image, got shape {img.shape}")
-    out_h, out_w = _hw(imgsz)
+    out_h, out_w = input_hw(imgsz)
     h, w = img.shape[:2]
     r = min(out_h / h, out_w / w)
     new_w, new_h = int(round(w * r)), int(round(h * r))

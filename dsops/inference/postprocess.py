@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dsops.inference.letterbox import Letterbox
+from dsops.inference.letterbox import Letterbox, input_hw
 
 MAX_WH = 7680.0   # class offset for class-aware NMS in one pass: larger than any input side
 MAX_NMS = 30000   # candidates kept (by score) before NMS
@@ -125,6 +125,5 @@ def postprocess_rknn(outputs: list[np.ndarray], lb: Letterbox | None = None, con
     if imgsz is None:
         h, w = np.asarray(outputs[0]).shape[2:]
         imgsz = (h * 8, w * 8)
-    hw = (imgsz, imgsz) if isinstance(imgsz, int) else tuple(imgsz)
-    xyxy, scores = decode_rknn(outputs, hw, reg_max)
+    xyxy, scores = decode_rknn(outputs, input_hw(imgsz), reg_max)
     return _select(xyxy, scores, lb, conf, iou, max_det)
