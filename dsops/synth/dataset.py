@@ -21,7 +21,7 @@ import numpy as np
 
 from dsops import __version__
 from dsops.core.errors import UsageError
-from dsops.core.geometry import box_iou
+from dsops.core.geometry import box_iou, box_overlap
 from dsops.core.io import atomic_write_json
 from dsops.core.progress import progress_bar
 from dsops.core.types import Box
@@ -70,6 +70,9 @@ class SynthConfig:
     classes: tuple[str, ...] = CLASSES
     max_objects: int = 3                       # objects per image: 1..max_objects, or 0 for background images
     background_fraction: float = 0.1
+    # share of the 2nd..nth drones of an image placed overlapping one already placed (partly hiding it or hidden),
+    # as crossing drones are; 0: no boxes overlap (IoU <= 0.05)
+    overlap_fraction: float = 0.0
     distance: dict = field(default_factory=dict)  # class -> [min_m, max_m]; default from width_px
     width_px: tuple[float, float] = (12.0, 150.0)  # target box widths when a class has no distance range
     pose: str = "random"                        # random: yaw 0-360, roll; fixed: yaw 0, roll 0 (box width = W f/(D s))
@@ -102,6 +105,8 @@ class SynthConfig:
                 raise UsageError(f"distance.{c}: {rng!r} is not a class with [min, max] metres, 0 < min <= max")
         if not 0 < self.width_px[0] <= self.width_px[1]:
             raise UsageError(f"width_px {self.width_px} must be 0 < min <= max")
+        if not 0 <= self.overlap_fraction <= 1:
+            raise UsageError(f"overlap_fraction {self.overlap_fraction} must be in [0, 1]")
 
     # --- serialisation (the same keys as schemas/synth.schema.json) -----------------------------------------
     def to_dict(self) -> dict:
@@ -168,12 +173,18 @@ def _sample_pose(cfg: SynthConfig, rng: np.random.Generator) -> Pose:
     return Pose(float(rng.uniform(0, 360)), float(rng.uniform(-cfg.roll_deg, cfg.roll_deg)), elev)
 
 
-def _place(cfg: SynthConfig, rng: np.random.Generator, cls: str, placed: list):
+# an overlapping pair: the share of the smaller box the other covers, so that the hidden drone keeps a visible part
+OVERLAP_RANGE = (0.15, 0.6)
+
+
+def _place(cfg: SynthConfig, rng: np.random.Generator, cls: str, placed: list, overlap: bool = False):
     """Draw a class instance at a random depth/pose and a position where its whole box fits, not overlapping
-    already placed boxes. Returns (model, pose, position, projection, light) or None after 20 tries."""
+    already placed boxes, or, with ``overlap``, overlapping one of them (picked at random) by OVERLAP_RANGE of the
+    smaller box and no other. Returns (model, pose, position, projection) or None after 20 tries."""
     cam = cfg.camera
     model = model_for(cls, rng)
     lo, hi = cfg.distance_range(cls, model.width_m)
+    target = int(rng.integers(len(placed))) if overlap else -1
     for _ in range(20):
         Z = float(math.exp(rng.uniform(math.log(lo), math.log(hi))))
         pose = _sample_pose(cfg, rng)
@@ -184,10 +195,21 @@ def _place(cfg: SynthConfig, rng: np.random.Generator, cls: str, placed: list):
         if bw > cam.width - 4 or bh > cam.height - 4:
             hi = max(lo, Z * 0.9)  # too close for this frame: move the range out
             continue
-        du = rng.uniform(1 - x1, cam.width - 1 - x2)
-        dv = rng.uniform(1 - y1, cam.height - 1 - y2)
+        if target < 0:
+            du = rng.uniform(1 - x1, cam.width - 1 - x2)
+            dv = rng.uniform(1 - y1, cam.height - 1 - y2)
+        else:  # centre offset from the target's centre: a fraction of the half-sums of the two boxes' sides
+            tx1, ty1, tx2, ty2 = placed[target]
+            sx, sy = rng.choice([-1.0, 1.0], 2)
+            du = (tx1 + tx2) / 2 + sx * rng.uniform(0.2, 0.8) * (tx2 - tx1 + bw) / 2 - (x1 + x2) / 2
+            dv = (ty1 + ty2) / 2 + sy * rng.uniform(0.0, 0.6) * (ty2 - ty1 + bh) / 2 - (y1 + y2) / 2
         box = (x1 + du, y1 + dv, x2 + du, y2 + dv)
-        if placed and box_iou([box], placed).max() > 0.05:
+        if box[0] < 1 or box[1] < 1 or box[2] > cam.width - 1 or box[3] > cam.height - 1:
+            continue
+        others = [b for i, b in enumerate(placed) if i != target]
+        if others and box_iou([box], others).max() > 0.05:
+            continue
+        if target >= 0 and not OVERLAP_RANGE[0] <= box_overlap([box], [placed[target]])[0, 0] <= OVERLAP_RANGE[1]:
             continue
         k = cam.focal_px / Z
         return model, pose, (du / k, dv / k, Z), p0.shifted(du, dv)
@@ -214,7 +236,9 @@ def render_image(cfg: SynthConfig, index: int) -> tuple[np.ndarray, list[SynthOb
     placed, drawn = [], []
     for _ in range(n):
         cls = cfg.classes[int(rng.integers(len(cfg.classes)))]
-        got = _place(cfg, rng, cls, placed)
+        # drawn only when asked for, so that overlap_fraction 0 renders what it rendered before the option existed
+        overlap = bool(placed) and cfg.overlap_fraction > 0 and rng.random() < cfg.overlap_fraction
+        got = _place(cfg, rng, cls, placed, overlap)
         if got is None:
             continue
         placed.append(got[3].box)

@@ -76,6 +76,35 @@ def test_render_image_is_deterministic_and_seed_dependent():
     assert not np.array_equal(a, c)
 
 
+def test_overlap_fraction_places_pairs_that_partly_hide_each_other():
+    from dsops.core.geometry import box_iou, box_overlap
+    from dsops.synth.dataset import OVERLAP_RANGE
+
+    plain = SynthConfig(seed=4, max_objects=3, background_fraction=0.0)
+    crowd = replace(plain, overlap_fraction=1.0)
+
+    def scenes(cfg):
+        for i in range(30):
+            _, objs, _ = render_image(cfg, i)
+            b = [o.box.xyxy for o in objs]
+            yield objs, [(j, k) for j in range(len(b)) for k in range(j + 1, len(b))], b
+
+    for objs, pairs, b in scenes(plain):
+        assert all(box_iou([b[j]], [b[k]])[0, 0] <= 0.05 for j, k in pairs)
+    crowded = 0
+    for objs, pairs, b in scenes(crowd):
+        assert [o.distance_m for o in objs] == sorted((o.distance_m for o in objs), reverse=True)  # far to near
+        ov = [box_overlap([b[j]], [b[k]])[0, 0] for j, k in pairs]
+        hit = [v for v in ov if v > 0.05]
+        # every drone after the first overlaps one placed before it (or was not placed: 20 tries), never more
+        # than OVERLAP_RANGE of the smaller box, so the hidden one keeps a visible part
+        assert all(OVERLAP_RANGE[0] - 1e-9 <= v <= OVERLAP_RANGE[1] + 1e-9 for v in hit), ov
+        crowded += len(objs) >= 2 and len(hit) >= 1
+    assert crowded >= 15
+    with pytest.raises(UsageError, match="overlap_fraction"):
+        SynthConfig(overlap_fraction=1.5)
+
+
 def test_workers_do_not_change_bytes(tmp_path):
     cfg = SynthConfig(num_images=6, camera=CAM.with_size(160, 120), seed=3)
     render_dataset(tmp_path / "a", cfg, workers=1, progress=False)
