@@ -189,7 +189,7 @@ def detect_stream(frames, backend, cfg: DetectConfig) -> Iterator[FrameRecord]:
             for o in tracker.update(fr.time_s, dets.xyxy, dets.cls, dets.conf):
                 coasting += not o.matched
                 if o.matched or cfg.report_coasting:
-                    objs.append(_record(o.id, o.cls, names, o.conf, o.xyxy, ranger, o.misses))
+                    objs.append(_record(o.id, o.cls, names, o.conf, o.xyxy, ranger, o.misses, o.size_held))
         else:
             for b, c, s in zip(dets.xyxy, dets.cls, dets.conf):
                 objs.append(_record(None, int(c), names, float(s), b, ranger, 0))
@@ -197,9 +197,10 @@ def detect_stream(frames, backend, cfg: DetectConfig) -> Iterator[FrameRecord]:
                           coasting)
 
 
-def _record(tid, cls, names, conf, xyxy, ranger, coast_frames: int) -> ObjectRecord:
+def _record(tid, cls, names, conf, xyxy, ranger, coast_frames: int, size_held: bool = False) -> ObjectRecord:
     """One reported object; ``coast_frames`` > 0: a coasting track, whose box and distance are predictions and whose
-    ``conf`` (its last detection's) is kept apart as ``last_conf``."""
+    ``conf`` (its last detection's) is kept apart as ``last_conf``. ``size_held``: measured, but its box overlapped
+    another track's, so its width (and distance) are the track's prediction, which the note says."""
     name = names[cls] if 0 <= cls < len(names) else f"class{cls}"
     if ranger is None:
         d, note = None, "no camera profile given (--camera)"
@@ -209,6 +210,8 @@ def _record(tid, cls, names, conf, xyxy, ranger, coast_frames: int) -> ObjectRec
     matched = coast_frames == 0
     if not matched and d is not None:
         note = f"predicted: the track's box {coast_frames} frame(s) after its last detection"
+    elif size_held and d is not None:
+        note = "predicted width: the detection overlaps another track's box (crossing), only its centre was measured"
     return ObjectRecord(tid, int(cls), name, float(conf) if matched else None, tuple(float(v) for v in xyxy), d,
                         note, matched, coast_frames, None if matched else float(conf))
 

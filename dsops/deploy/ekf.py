@@ -122,10 +122,14 @@ class BoxEKF:
         y, S = self.innovation(z)
         return float(y @ np.linalg.solve(S, y))
 
-    def update(self, z) -> np.ndarray:
-        R = self._R()
-        Hm = self.H
-        y = np.asarray(z, dtype=np.float64) - Hm @ self.x
+    def update(self, z, *, size: bool = True, noise_scale: float = 1.0) -> np.ndarray:
+        """Fold in a measured box z = [cx, cy, w, h]; ``size=False`` uses only its centre (a box whose extent is not
+        its target's: merged with or cut by another target's), so w, h (and their velocity) keep their prediction;
+        ``noise_scale`` multiplies the measurement std (a centre less certain than the detector's usual)."""
+        rows = slice(None) if size else slice(0, 2)
+        R = self._R()[rows, rows] * noise_scale ** 2
+        Hm = self.H[rows]
+        y = np.asarray(z, dtype=np.float64)[rows] - Hm @ self.x
         PHt = self.P @ Hm.T
         S = Hm @ PHt + R
         K = PHt @ np.linalg.inv(S)

@@ -12,7 +12,10 @@ Per frame (time t):
      0.3 or by ``same_target_overlap`` (intersection over the smaller box): its target after a manoeuvre the filter
      lags or a jump in box size the gate refuses. A leftover box covering a track paired in the first pass is that
      track's second box and stays unpaired;
-  3. matched tracks update; a tentative track with n_init hits is confirmed and gets the next id;
+  3. matched tracks update; a tentative track with n_init hits is confirmed and gets the next id. A box that
+     overlaps another confirmed track's prediction by ``occlusion_overlap`` updates only its track's centre, with
+     ``occluded_noise`` times the usual std: where drones cross, the detector's box spans both or shows part of the
+     hidden one, so its width would range both wrong and its centre lies between them;
   4. unmatched tracks coast: a tentative one dies at once, a confirmed one after max_misses consecutive misses;
   5. unmatched detections start tentative tracks, highest confidence first, except on a box that overlaps a live
      track's box (or one born this frame) by ``same_target_overlap``: a detector's second box on one drone (a part
@@ -47,6 +50,12 @@ class TrackerConfig:
     # a box overlapping a live track's box by this share (intersection over the smaller box) is that track's target:
     # it goes to the track if the track has no detection in the gate this frame, and starts no second track
     same_target_overlap: float = 0.5
+    # a matched box overlapping another confirmed track's predicted box by this share (intersection over the smaller
+    # box) measures the track's position only: where two drones cross, the detector's box spans both or only the
+    # visible part of the hidden one, and its width would range both wrong; the size keeps its prediction
+    # (1: always measure the size)
+    occlusion_overlap: float = 0.2
+    occluded_noise: float = 3.0  # such a box's centre std in multiples of the usual (it lies between the targets)
 
     def __post_init__(self):
         if self.match not in ("mahalanobis", "iou"):
@@ -55,6 +64,10 @@ class TrackerConfig:
             raise ValueError("n_init must be >= 1 and max_misses >= 0")
         if not 0 < self.same_target_overlap <= 1:
             raise ValueError(f"same_target_overlap must be in (0, 1], got {self.same_target_overlap!r}")
+        if not 0 < self.occlusion_overlap <= 1:
+            raise ValueError(f"occlusion_overlap must be in (0, 1], got {self.occlusion_overlap!r}")
+        if self.occluded_noise < 1:
+            raise ValueError(f"occluded_noise must be >= 1, got {self.occluded_noise!r}")
 
     def to_dict(self) -> dict:
         return {**{k: v for k, v in self.__dict__.items() if k != "ekf"}, "ekf": self.ekf.to_dict()}
@@ -75,6 +88,7 @@ class Track:
     misses: int = 0
     age: int = 1
     det_index: int = -1         # this frame's matched detection, -1 when coasting
+    size_held: bool = False     # this frame's update used the box's centre only (TrackerConfig.occlusion_overlap)
 
     @property
     def confirmed(self) -> bool:
@@ -91,6 +105,7 @@ class TrackOutput:
     matched: bool               # False: coasting on the prediction this frame
     det_index: int              # index of the matched detection in this frame's input, -1 when coasting
     misses: int = 0             # consecutive frames without a detection (0 when matched)
+    size_held: bool = False     # matched, but its box overlapped another track's: position measured, size predicted
 
 
 def _assign(cost: np.ndarray, miss: float) -> list[tuple[int, int]]:
@@ -178,11 +193,15 @@ class Tracker:
             self._second_pass(ti, di, xyxy, matched_det)
         alive, out = [], []
         used = set(matched_det.values())
+        predicted = [tr.ekf.xyxy for tr in self.tracks]
         for k, tr in enumerate(self.tracks):
             d = matched_det.get(k)
             tr.det_index = -1 if d is None else d
+            tr.size_held = False
             if d is not None:
-                tr.ekf.update(zs[d])
+                tr.size_held = self._overlaps_another(xyxy[d], k, predicted)
+                noise = self.cfg.occluded_noise if tr.size_held else 1.0
+                tr.ekf.update(zs[d], size=not tr.size_held, noise_scale=noise)
                 tr.hits += 1
                 tr.misses = 0
                 tr.conf = float(conf[d])
@@ -204,8 +223,14 @@ class Tracker:
         for tr in self.tracks:
             if tr.confirmed:
                 out.append(TrackOutput(tr.id, tr.cls, tr.ekf.xyxy, tr.ekf.x[2:4].copy(), tr.conf, tr.misses == 0,
-                                       tr.det_index, tr.misses))
+                                       tr.det_index, tr.misses, tr.size_held))
         return out
+
+    def _overlaps_another(self, box: np.ndarray, k: int, predicted: list) -> bool:
+        """Whether ``box`` (track k's detection) overlaps the predicted box of another confirmed track (any class)
+        by ``occlusion_overlap`` of the smaller box."""
+        others = [predicted[j] for j, tr in enumerate(self.tracks) if j != k and tr.confirmed]
+        return bool(others) and float(box_overlap(box[None], np.array(others)).max()) >= self.cfg.occlusion_overlap
 
     def _covers_live(self, box: np.ndarray, c: int, tracks: list[Track]) -> bool:
         """Whether ``box`` overlaps the current box of a track of class ``c`` by ``same_target_overlap`` or more."""

@@ -7,6 +7,7 @@ import pytest
 
 from dsops.deploy.metrics import id_switches, match_truth, series_error
 from dsops.deploy.simulate import crossing_pass, flight_boxes, noisy, smooth_path, with_second_boxes
+from dsops.deploy.ekf import BoxEKF, EKFConfig, xyxy_to_z
 from dsops.deploy.tracker import Tracker, TrackerConfig
 from dsops.core.geometry import box_overlap
 
@@ -165,3 +166,50 @@ def test_rendered_crossing_pass_keeps_two_ids(seed):
     assert {i for a in assign for i in a.values()} == {1, 2}
     seen = sum(len(boxes) > 0 for d in dets for boxes in d)
     assert sum(len(a) for a in assign) >= 0.95 * seen - 6   # every measured drone found (less n_init frames)
+
+
+def test_a_merged_box_where_drones_cross_moves_the_track_but_keeps_its_size():
+    # the crossing pass as a quickstart-sized detector sees it: while the boxes overlap, one box spanning both
+    # drones (the far one is not found); elsewhere each drone's own box with 3 % noise
+    truths = crossing_pass(frames=90, near_m=8.0, far_m=11.0)
+    rng = np.random.default_rng(0)
+    merged = [box_overlap(t[:1], t[1:])[0, 0] > 0.2 for t in truths]
+    frames = []
+    for t, m in zip(truths, merged):
+        if m:
+            frames.append(np.array([[*np.minimum(t[0, :2], t[1, :2]), *np.maximum(t[0, 2:], t[1, 2:])]]))
+        else:
+            frames.append(np.array([noisy(rng, [b], pos_frac=0.03, size_frac=0.03, drop=0.0)[0] for b in t]))
+
+    def run(cfg):
+        tr, err, held, ids = Tracker(cfg), [], [], set()
+        for f, (boxes, t, m) in enumerate(zip(frames, truths, merged)):
+            outs = [o for o in tr.update(f / FPS, boxes, [0] * len(boxes)) if o.matched]
+            ids |= {o.id for o in outs}
+            if m:
+                o, = outs      # the merged box updates one track; the other coasts (not measured)
+                g = 0 if o.id == 1 else 1      # id 1 was born on the near drone (ids are checked below)
+                err.append(abs((o.xyxy[2] - o.xyxy[0]) / (t[g, 2] - t[g, 0]) - 1))
+                held.append(o.size_held)
+        return float(np.mean(err)), held, ids
+
+    held_err, held, ids = run(TrackerConfig())
+    taken_err, taken, _ = run(TrackerConfig(occlusion_overlap=1.0))
+    assert sum(merged) >= 12 and all(held) and not any(taken)
+    # measured 2026-12-17: width 2.1 % off with the size held, 32 % when the merged box's width is taken
+    assert held_err < 0.05 and taken_err > 0.15, (held_err, taken_err)
+    # the merged box's centre, weighted down (occluded_noise), does not drag either track off its drone: both
+    # come out of the crossing on their own ids
+    assert ids == {1, 2}
+
+
+@pytest.mark.parametrize("size_velocity", [False, True])
+def test_a_centre_only_update_leaves_the_size_to_the_prediction(size_velocity):
+    f = BoxEKF(xyxy_to_z([100, 100, 160, 130]), EKFConfig(size_velocity=size_velocity))
+    f.predict(1 / 30)
+    before = f.x.copy()
+    f.update(xyxy_to_z([110, 104, 250, 140]), size=False)    # a box twice as wide, shifted 40 px
+    assert f.x[4] == pytest.approx(before[4]) and f.x[5] == pytest.approx(before[5])
+    assert f.x[0] > before[0] + 5                              # the centre moved towards the measurement
+    f.update(xyxy_to_z([110, 104, 250, 140]))
+    assert f.x[4] > before[4] + 5                              # a full update takes the width
