@@ -125,6 +125,11 @@ stages:
       # drone1 through the 4 mm lens: 142 px at 6 m, 21 px at 40 m, inside the 20-150 px the model trained on
       axial_m: [6.0, 40.0]
       crossing_m: [8.0, 11.0]  # two drones crossing, 107 and 78 px
+      # the far drones (21-45 px) reach the 320 px network at 10-22 px, where this short schedule barely finds
+      # them: re-detect each target on a crop around it, and search around the track's prediction when the whole
+      # frame misses it (`dsops detect --refine`, its default crop: the box fills 30 % of it, at most 2x zoom)
+      refine: true
+      size_velocity: true      # the approach shrinks the box 7x in 2 s; the paper's random-walk size lags that ramp
     outputs:
       report: deploy_eval/report.json
       plot: deploy_eval/flights.png

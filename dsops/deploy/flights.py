@@ -23,6 +23,7 @@ import numpy as np
 from dsops.core.errors import UsageError
 from dsops.deploy.detect import DetectConfig, Frame, detect_stream
 from dsops.deploy.metrics import id_switches, match_truth, range_error_stats
+from dsops.deploy.refine import RefineConfig
 from dsops.inference import Backend
 from dsops.deploy.tracker import TrackerConfig
 from dsops.optics.camera import get_camera
@@ -49,6 +50,9 @@ class FlightsConfig:
     conf: float = 0.25                     # detector confidence threshold
     imgsz: int | None = None               # network input size (None: the model's)
     size_velocity: bool = False            # EKF extension (constant-velocity box size)
+    refine: bool = False                   # zoom refinement (dsops/deploy/refine.py, `dsops detect --refine`)
+    refine_fill: float = RefineConfig.fill
+    refine_max_zoom: float = RefineConfig.max_zoom
     seed: int = 0                          # renders' seed
 
     def __post_init__(self):
@@ -56,6 +60,10 @@ class FlightsConfig:
             raise UsageError(f"crossing_m must be near < far, got {list(self.crossing_m)}")
         if list(self.bands_m) != sorted(self.bands_m) or len(self.bands_m) < 2:
             raise UsageError(f"bands_m must be at least two increasing edges, got {list(self.bands_m)}")
+        self.refine_config()  # checks fill and max_zoom
+
+    def refine_config(self) -> RefineConfig:
+        return RefineConfig(enabled=self.refine, fill=self.refine_fill, max_zoom=self.refine_max_zoom)
 
     @classmethod
     def from_dict(cls, d: dict) -> "FlightsConfig":
@@ -108,7 +116,7 @@ def run_flight(backend: Backend, cfg: FlightsConfig, name: str) -> dict:
             truth.append(objs)
             yield fr
 
-    dcfg = DetectConfig(conf=cfg.conf, camera=cam,
+    dcfg = DetectConfig(conf=cfg.conf, camera=cam, refine=cfg.refine_config(),
                         tracker=replace(TrackerConfig(), ekf=replace(TrackerConfig().ekf,
                                                                       size_velocity=cfg.size_velocity)))
     s = _Score(drones, series=[{"true_m": [], "measured_m": [], "track_id": []} for _ in range(drones)])

@@ -6,6 +6,7 @@ import json
 import numpy as np
 import pytest
 
+from dsops.core.errors import UsageError
 from dsops.core.schema import validate
 from dsops.deploy.flights import FlightsConfig, evaluate_flights, flight_frames, plot_flights
 from dsops.inference import Backend
@@ -65,6 +66,31 @@ def test_flights_scored_against_truth(tmp_path):
                                                             "id_switches": True, "range_mean_rel_error": True}
     plot_flights(rep, tmp_path / "flights.png")
     assert (tmp_path / "flights.png").stat().st_size > 10_000
+
+
+def test_refinement_settings_reach_the_detect_loop(monkeypatch):
+    """refine / refine_fill / refine_max_zoom of the flights are the detect loop's RefineConfig, every frame, with
+    the tracker's predictions to search."""
+    import dsops.deploy.detect as detect
+    from dsops.deploy.flights import run_flight
+
+    seen = []
+
+    def spy(rgb, dets, backend, cfg, conf, iou, predicted):
+        seen.append((cfg, len(predicted)))
+        return dets
+
+    monkeypatch.setattr(detect, "refine", spy)
+    cfg = FlightsConfig(axial_m=(6.0, 20.0), axial_frames=12, refine=True, refine_fill=0.15, refine_max_zoom=1.5)
+    run_flight(FlightOracle(cfg, drop=0.0, second=0.0), cfg, "axial")
+    assert len(seen) == 12
+    assert {(c.enabled, c.fill, c.max_zoom) for c, _ in seen} == {(True, 0.15, 1.5)}
+    assert [n for _, n in seen][:4] == [0, 0, 0, 1]     # the track is confirmed after 3 frames (n_init)
+    seen.clear()
+    run_flight(FlightOracle(cfg, drop=0.0, second=0.0), FlightsConfig(axial_m=(6.0, 20.0), axial_frames=12), "axial")
+    assert seen == []
+    with pytest.raises(UsageError, match="fill"):
+        FlightsConfig(refine=True, refine_fill=0.01)
 
 
 def test_deploy_eval_stage_with_an_exported_model(tmp_path):
