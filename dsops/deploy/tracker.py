@@ -53,7 +53,7 @@ class TrackerConfig:
     # a matched box overlapping another confirmed track's predicted box by this share (intersection over the smaller
     # box) measures the track's position only: where two drones cross, the detector's box spans both or only the
     # visible part of the hidden one, and its width would range both wrong; the size keeps its prediction
-    # (1: always measure the size)
+    # (1: only a box wholly inside another track's)
     occlusion_overlap: float = 0.2
     occluded_noise: float = 3.0  # such a box's centre std in multiples of the usual (it lies between the targets)
 
