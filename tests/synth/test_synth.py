@@ -96,8 +96,8 @@ def test_overlap_fraction_places_pairs_that_partly_hide_each_other():
         assert [o.distance_m for o in objs] == sorted((o.distance_m for o in objs), reverse=True)  # far to near
         ov = [box_overlap([b[j]], [b[k]])[0, 0] for j, k in pairs]
         hit = [v for v in ov if v > 0.05]
-        # every drone after the first overlaps one placed before it (or was not placed: 20 tries), never more
-        # than OVERLAP_RANGE of the smaller box, so the hidden one keeps a visible part
+        # overlapping pairs cover OVERLAP_RANGE of the smaller box, never more, so the hidden one keeps a visible
+        # part; most images with two or more drones hold such a pair (a drone not placed in 20 tries is dropped)
         assert all(OVERLAP_RANGE[0] - 1e-9 <= v <= OVERLAP_RANGE[1] + 1e-9 for v in hit), ov
         crowded += len(objs) >= 2 and len(hit) >= 1
     assert crowded >= 15
