@@ -8,8 +8,8 @@ single   one drone weaving and receding at 30 fps; detections = truth + 5 % box 
 crossing three drones of one class on crossing paths, 5 % misses: id switches (CLEAR-MOT IDSW) per matcher
 flights  the exact truth of rendered flights (the axial 3 -> 30 m clip; two drones crossing at 8 m and 11 m), a
          detector that misses frames and adds a second box on part of the drone: what `dsops detect` reports
-         (measured tracks; with --coast also the coasting ones), tracks per drone, found / extra objects per true
-         object (IoU >= 0.3), id switches
+         (measured tracks and those hidden behind another's box; with --coast every coasting one), tracks per
+         drone, found / extra objects per true object (IoU >= 0.3), id switches
 rendered with --model: synthetic "random" trajectory clips (dsops synth sequences) run through the detector
 """
 from __future__ import annotations
@@ -28,7 +28,8 @@ sys.path.insert(0, str(ROOT))
 
 from dsops.deploy.ekf import EKFConfig  # noqa: E402
 from dsops.deploy.metrics import id_switches, match_truth, series_error  # noqa: E402
-from dsops.deploy.simulate import crossing_pass, flight_boxes, noisy, smooth_path, with_second_boxes  # noqa: E402
+from dsops.deploy.simulate import (crossing_pass, flight_boxes, noisy, smooth_path, weaving_lanes,  # noqa: E402
+                                   with_second_boxes)
 from dsops.deploy.tracker import Tracker, TrackerConfig  # noqa: E402
 
 FPS = 30.0
@@ -53,14 +54,7 @@ def score_single(truth, dets, cfg):
 
 def crossing(seed: int, cfg: TrackerConfig, frames: int = 240):
     rng = np.random.default_rng(seed)
-    t = np.arange(frames) / FPS
-    truths = []
-    for k in range(3):
-        y = 200 + 25 * k + rng.uniform(-10, 10)  # close lanes: the paths cross and the boxes overlap
-        x0, vx = (80, 90) if k % 2 == 0 else (560, -90)
-        cx, cy = x0 + vx * t + rng.uniform(-30, 30), y + 30 * np.sin(0.8 * t + k) * (1 if k != 1 else -1)
-        w = rng.uniform(30, 50)
-        truths.append(np.stack([cx - w / 2, cy - 0.22 * w, cx + w / 2, cy + 0.22 * w], 1))
+    truths = weaving_lanes(rng, frames, FPS)
     dets = [noisy(rng, tb, pos_frac=0.04, size_frac=0.04, drop=0.05) for tb in truths]
     tr = Tracker(cfg)
     assign = []
@@ -78,21 +72,23 @@ def flight(truths: np.ndarray, seed: int, drop: float, second: float, coast: boo
     dets = [with_second_boxes(rng, noisy(rng, truths[:, k], pos_frac=0.05, size_frac=0.05, drop=drop), p=second)
             for k in range(truths.shape[1])]
     tr = Tracker(TrackerConfig())
-    shown = measured = coasting = found = 0
+    shown = measured = coasting = hidden = found = 0
     ids, assign = set(), []
     for f in range(len(truths)):
         boxes = np.concatenate([d[f] for d in dets])
         outs = tr.update(f / FPS, boxes, [0] * len(boxes))
         coasting += sum(not o.matched for o in outs)
-        outs = [o for o in outs if o.matched or coast]
+        outs = [o for o in outs if o.matched or coast or o.hidden_by is not None]
         shown += len(outs)
+        hidden += sum(o.hidden_by is not None for o in outs)
         measured += sum(o.matched for o in outs)
         ids |= {o.id for o in outs}
         pairs = match_truth(truths[f], np.array([o.xyxy for o in outs]).reshape(-1, 4))
         found += len(pairs)
         assign.append({g: outs[e].id for g, e in pairs})
     n = truths.shape[0] * truths.shape[1]
-    return {"reported": shown, "measured": measured, "coasting": coasting, "tracks": len(ids), "found": found / n,
+    return {"reported": shown, "measured": measured, "coasting": coasting, "hidden": hidden, "tracks": len(ids),
+            "found": found / n,
             "extra": (shown - found) / n, "idsw": id_switches(assign)}
 
 
@@ -149,7 +145,7 @@ def main(argv=None) -> int:
             res = [flight(truths, s, drop, second, coast) for s in range(args.seeds)]
             m = {k: np.mean([r[k] for r in res]) for k in res[0]}
             print(f"         {'--coast' if coast else 'default':8s} reported {m['reported']:6.1f} (measured "
-                  f"{m['measured']:5.1f}; coasting {m['coasting']:5.1f})  tracks {m['tracks']:.1f} (most "
+                  f"{m['measured']:5.1f}; coasting {m['coasting']:5.1f}, hidden {m['hidden']:4.1f})  tracks {m['tracks']:.1f} (most "
                   f"{max(r['tracks'] for r in res)})  found {100 * m['found']:5.1f} %  extra/true {m['extra']:.3f}  "
                   f"id switches {sum(r['idsw'] for r in res)}")
     if args.tune:

@@ -27,6 +27,13 @@ def box_iou(a, b) -> np.ndarray:
     return inter / np.maximum(area_a[:, None] + area_b[None, :] - inter, 1e-9)
 
 
+def box_coverage(a, b) -> np.ndarray:
+    """Share of each box of ``a`` that lies inside each box of ``b``, (len(a), len(b)): intersection over a's area."""
+    a, b = _as_boxes(a), _as_boxes(b)
+    inter, area_a, _ = _intersection(a, b)
+    return inter / np.maximum(area_a[:, None], 1e-9)
+
+
 def box_overlap(a, b) -> np.ndarray:
     """Intersection over the smaller box's area, (len(a), len(b)): 1 when one box lies inside the other, whatever
     their sizes (IoU would call a part-of-the-drone box inside a whole-drone box a poor match)."""

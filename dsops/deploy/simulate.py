@@ -30,6 +30,20 @@ def crossing_pass(frames: int = 90, near_m: float = 8.0, far_m: float = 11.0, ca
                                                                                          draw=False)])
 
 
+def weaving_lanes(rng: np.random.Generator, frames: int = 240, fps: float = 30.0) -> list[np.ndarray]:
+    """Three (frames, 4) true boxes of drones on close lanes, two left to right and one right to left, weaving up
+    and down: their paths cross and their boxes overlap for many frames (30-50 px wide)."""
+    t = np.arange(frames) / fps
+    truths = []
+    for k in range(3):
+        y = 200 + 25 * k + rng.uniform(-10, 10)
+        x0, vx = (80, 90) if k % 2 == 0 else (560, -90)
+        cx, cy = x0 + vx * t + rng.uniform(-30, 30), y + 30 * np.sin(0.8 * t + k) * (1 if k != 1 else -1)
+        w = rng.uniform(30, 50)
+        truths.append(np.stack([cx - w / 2, cy - 0.22 * w, cx + w / 2, cy + 0.22 * w], 1))
+    return truths
+
+
 def smooth_path(rng: np.random.Generator, frames: int, fps: float, width: int = 640, height: int = 480,
                 w0: float = 60.0, w1: float = 25.0) -> np.ndarray:
     """(frames, 4) xyxy true boxes of a target weaving across the view and shrinking from w0 to w1 px."""

@@ -10,20 +10,25 @@ Per frame (time t):
      second box of the drone beside it (crossing drones);
      then, a second pass: a track still without a detection takes a leftover box that overlaps its own by IoU >=
      0.3 or by ``same_target_overlap`` (intersection over the smaller box): its target after a manoeuvre the filter
-     lags or a jump in box size the gate refuses. A leftover box covering a track paired in the first pass is that
-     track's second box and stays unpaired;
+     lags or a jump in box size the gate refuses. A leftover box covering a track paired in the first pass is
+     that track's second box and stays unpaired, unless it is larger than the paired track's box and covers this
+     track as much: the detector's one box over two crossing drones, which may go to this track;
   3. matched tracks update; a tentative track with n_init hits is confirmed and gets the next id. A box that
      overlaps another confirmed track's prediction by ``occlusion_overlap`` updates only its track's centre, with
-     ``occluded_noise`` times the usual std: where drones cross, the detector's box spans both or shows part of the
-     hidden one, so its width would range both wrong and its centre lies between them;
-  4. unmatched tracks coast: a tentative one dies at once, a confirmed one after max_misses consecutive misses;
+     ``occluded_noise`` times the usual std where its width is off the prediction by ``occluded_size_change``:
+     where drones cross, the detector's box spans both or shows part of the hidden one, so its width would range
+     both wrong and its centre lies between them;
+  4. unmatched tracks coast: a tentative one dies at once, a confirmed one after max_misses consecutive misses. A
+     coasting confirmed track whose predicted box lies ``hidden_cover`` of its area inside the box measured this
+     frame for another confirmed track is hidden behind that target (``hidden_by``, its id): the detector sees a
+     drone where this one is predicted, and cannot show the one behind;
   5. unmatched detections start tentative tracks, highest confidence first, except on a box that overlaps a live
      track's box (or one born this frame) by ``same_target_overlap``: a detector's second box on one drone (a part
      of it, or a looser copy NMS kept) would otherwise be confirmed after n_init frames as a second track of the
      same target.
 Only confirmed tracks are output; a coasting one (``matched`` False, ``misses`` > 0) outputs its predicted box and
 the confidence of its last detection: what a caller reports of it is the caller's choice (``dsops detect`` reports
-measured tracks only unless asked, dsops/deploy/detect.py).
+measured tracks and hidden ones, other coasting tracks only when asked, dsops/deploy/detect.py).
 """
 from __future__ import annotations
 
@@ -32,7 +37,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from dsops.deploy.ekf import BoxEKF, EKFConfig, xyxy_to_z
-from dsops.core.geometry import box_iou, box_overlap
+from dsops.core.geometry import box_coverage, box_iou, box_overlap
 
 CHI2_4DOF = {0.95: 9.488, 0.99: 13.277, 0.999: 18.467}
 _BIG = 1e9
@@ -55,7 +60,13 @@ class TrackerConfig:
     # visible part of the hidden one, and its width would range both wrong; the size keeps its prediction
     # (1: only a box wholly inside another track's)
     occlusion_overlap: float = 0.2
-    occluded_noise: float = 3.0  # such a box's centre std in multiples of the usual (it lies between the targets)
+    occluded_noise: float = 3.0  # such a box's centre std in multiples of the usual (it lies between the targets),
+    # where its width is off the track's predicted width by more than this share: one box over both drones, or the
+    # visible part of one; a drone's own box beside the other stays near its prediction and its centre counts fully
+    occluded_size_change: float = 0.15
+    # a coasting track whose predicted box lies this share of its area inside another confirmed track's box measured
+    # this frame is hidden behind that target (TrackOutput.hidden_by): a drone passing behind a nearer one
+    hidden_cover: float = 0.5
 
     def __post_init__(self):
         if self.match not in ("mahalanobis", "iou"):
@@ -66,6 +77,10 @@ class TrackerConfig:
             raise ValueError(f"same_target_overlap must be in (0, 1], got {self.same_target_overlap!r}")
         if not 0 < self.occlusion_overlap <= 1:
             raise ValueError(f"occlusion_overlap must be in (0, 1], got {self.occlusion_overlap!r}")
+        if not 0 < self.hidden_cover <= 1:
+            raise ValueError(f"hidden_cover must be in (0, 1], got {self.hidden_cover!r}")
+        if self.occluded_size_change < 0:
+            raise ValueError(f"occluded_size_change must be >= 0, got {self.occluded_size_change!r}")
         if self.occluded_noise < 1:
             raise ValueError(f"occluded_noise must be >= 1, got {self.occluded_noise!r}")
 
@@ -89,6 +104,7 @@ class Track:
     age: int = 1
     det_index: int = -1         # this frame's matched detection, -1 when coasting
     size_held: bool = False     # this frame's update used the box's centre only (TrackerConfig.occlusion_overlap)
+    hidden_by: int | None = None  # coasting behind this confirmed track's measured box (TrackerConfig.hidden_cover)
 
     @property
     def confirmed(self) -> bool:
@@ -106,6 +122,7 @@ class TrackOutput:
     det_index: int              # index of the matched detection in this frame's input, -1 when coasting
     misses: int = 0             # consecutive frames without a detection (0 when matched)
     size_held: bool = False     # matched, but its box overlapped another track's: position measured, size predicted
+    hidden_by: int | None = None  # coasting: the id of the track whose measured box covers this one's prediction
 
 
 def _assign(cost: np.ndarray, miss: float) -> list[tuple[int, int]]:
@@ -148,14 +165,19 @@ class Tracker:
         paired = [self.tracks[k].ekf.xyxy for k in ti if k in matched_det]
         ti = [k for k in ti if k not in matched_det]
         di = [d for d in di if d not in matched_det.values()]
-        if paired and di:   # a box covering a paired track is that track's second box, not another's target
-            di = [d for d, o in zip(di, box_overlap(xyxy[di], np.array(paired)).max(1))
-                  if o < self.cfg.same_target_overlap]
         if not ti or not di:
             return
         a = np.array([self.tracks[k].ekf.xyxy for k in ti])
         ov = box_overlap(a, xyxy[di])
         ok = (box_iou(a, xyxy[di]) >= max(self.cfg.iou_min, 0.3)) | (ov >= self.cfg.same_target_overlap)
+        if paired:   # a box covering a paired track is its second box, unless it spans this track too
+            paired = np.array(paired)
+            cover = box_overlap(xyxy[di], paired)
+            covers_paired, j = cover.max(1), cover.argmax(1)
+            area = lambda b: (b[:, 2] - b[:, 0]) * (b[:, 3] - b[:, 1])
+            # larger than the paired track's box (no part of its drone) and over this track as much as over it
+            spans = (area(xyxy[di]) > area(paired[j]))[None, :] & (ov >= covers_paired[None, :])
+            ok &= (covers_paired < self.cfg.same_target_overlap)[None, :] | spans
         rows, cols = linear_sum_assignment(-np.where(ok, ov, 0.0))
         for r, col in zip(rows, cols):
             if ok[r, col]:
@@ -200,7 +222,7 @@ class Tracker:
             tr.size_held = False
             if d is not None:
                 tr.size_held = self._overlaps_another(xyxy[d], k, predicted)
-                noise = self.cfg.occluded_noise if tr.size_held else 1.0
+                noise = self.cfg.occluded_noise if tr.size_held and self._off_size(zs[d], tr) else 1.0
                 tr.ekf.update(zs[d], size=not tr.size_held, noise_scale=noise)
                 tr.hits += 1
                 tr.misses = 0
@@ -220,11 +242,30 @@ class Tracker:
                 tr.id, self.next_id = self.next_id, self.next_id + 1
             alive.append(tr)
         self.tracks = alive
+        self._mark_hidden(xyxy)
         for tr in self.tracks:
             if tr.confirmed:
                 out.append(TrackOutput(tr.id, tr.cls, tr.ekf.xyxy, tr.ekf.x[2:4].copy(), tr.conf, tr.misses == 0,
-                                       tr.det_index, tr.misses, tr.size_held))
+                                       tr.det_index, tr.misses, tr.size_held, tr.hidden_by))
         return out
+
+    def _mark_hidden(self, xyxy: np.ndarray) -> None:
+        """Set ``hidden_by`` on each coasting confirmed track whose prediction lies ``hidden_cover`` inside the box
+        measured this frame for another confirmed track (the most covering one; any class)."""
+        seen = [(tr.id, xyxy[tr.det_index]) for tr in self.tracks if tr.confirmed and tr.misses == 0]
+        for tr in self.tracks:
+            tr.hidden_by = None
+            if not tr.confirmed or tr.misses == 0 or not seen:
+                continue
+            cover = box_coverage(tr.ekf.xyxy[None], np.array([b for _, b in seen]))[0]
+            j = int(np.argmax(cover))
+            if cover[j] >= self.cfg.hidden_cover:
+                tr.hidden_by = seen[j][0]
+
+    def _off_size(self, z: np.ndarray, tr: Track) -> bool:
+        """Whether the box z = [cx, cy, w, h] is wider or narrower than the track's prediction by more than
+        ``occluded_size_change``: it spans two drones or shows part of one (a drone's own box stays close)."""
+        return abs(z[2] / max(tr.ekf.x[4], 1e-9) - 1) > self.cfg.occluded_size_change
 
     def _overlaps_another(self, box: np.ndarray, k: int, predicted: list) -> bool:
         """Whether ``box`` (track k's detection) overlaps the predicted box of another confirmed track (any class)

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from dsops.deploy.metrics import id_switches, match_truth, series_error
-from dsops.deploy.simulate import crossing_pass, flight_boxes, noisy, smooth_path, with_second_boxes
+from dsops.deploy.simulate import (crossing_pass, flight_boxes, noisy, smooth_path, weaving_lanes,
+                                   with_second_boxes)
 from dsops.deploy.ekf import BoxEKF, EKFConfig, xyxy_to_z
 from dsops.deploy.tracker import Tracker, TrackerConfig
 from dsops.core.geometry import box_overlap
@@ -98,6 +99,29 @@ def test_crossing_targets_keep_their_ids(match):
     assert len({i for a in assign for i in a.values()}) == 2
 
 
+def test_overlapping_drones_own_boxes_keep_their_centres_weight():
+    # where each drone keeps its own box (near its predicted width) while overlapping another, the box's centre
+    # counts fully; weighting it down as for a merged box let the tracks drift onto each other (measured on these
+    # 10 runs, 2026-12-17: 4 ID switches with occluded_size_change 0, 0 with the default)
+    def switches(cfg):
+        total = 0
+        for seed in range(10):
+            rng = np.random.default_rng(seed)   # benchmarks/tracking.py's crossing: own boxes, 4 % noise, 5 % missed
+            truths = weaving_lanes(rng)
+            dets = [noisy(rng, tb, pos_frac=0.04, size_frac=0.04, drop=0.05) for tb in truths]
+            frames = [[d[f] for d in dets if d[f] is not None] for f in range(len(truths[0]))]
+            tr, assign = Tracker(cfg), []
+            for f, boxes in enumerate(frames):
+                outs = tr.update(f / FPS, boxes, [0] * len(boxes))
+                pairs = match_truth(np.array([tb[f] for tb in truths]), np.array([o.xyxy for o in outs]).reshape(-1, 4))
+                assign.append({g: outs[e].id for g, e in pairs})
+            total += id_switches(assign)
+        return total
+
+    assert switches(TrackerConfig()) == 0
+    assert switches(TrackerConfig(occluded_size_change=0.0)) > 0
+
+
 def test_id_switch_counter():
     assert id_switches([{0: 1, 1: 2}, {0: 1, 1: None}, {0: 2, 1: 2}, {0: 2}]) == 1
 
@@ -168,18 +192,22 @@ def test_rendered_crossing_pass_keeps_two_ids(seed):
     assert sum(len(a) for a in assign) >= 0.95 * seen - 6   # every measured drone found (less n_init frames)
 
 
+def _merged_crossing(seed: int = 0):
+    """The crossing pass with one box over both drones while they overlap (> 0.2 of the smaller box), each drone's
+    own box with 3 % noise elsewhere: truths (T, 2, 4), per-frame boxes, per-frame merged flags."""
+    truths = crossing_pass(frames=90, near_m=8.0, far_m=11.0)
+    rng = np.random.default_rng(seed)
+    merged = [box_overlap(t[:1], t[1:])[0, 0] > 0.2 for t in truths]
+    frames = [np.array([[*np.minimum(t[0, :2], t[1, :2]), *np.maximum(t[0, 2:], t[1, 2:])]]) if m
+              else np.array([noisy(rng, [b], pos_frac=0.03, size_frac=0.03, drop=0.0)[0] for b in t])
+              for t, m in zip(truths, merged)]
+    return truths, frames, merged
+
+
 def test_a_merged_box_where_drones_cross_moves_the_track_but_keeps_its_size():
     # the crossing pass as a quickstart-sized detector sees it: while the boxes overlap, one box spanning both
     # drones (the far one is not found); elsewhere each drone's own box with 3 % noise
-    truths = crossing_pass(frames=90, near_m=8.0, far_m=11.0)
-    rng = np.random.default_rng(0)
-    merged = [box_overlap(t[:1], t[1:])[0, 0] > 0.2 for t in truths]
-    frames = []
-    for t, m in zip(truths, merged):
-        if m:
-            frames.append(np.array([[*np.minimum(t[0, :2], t[1, :2]), *np.maximum(t[0, 2:], t[1, 2:])]]))
-        else:
-            frames.append(np.array([noisy(rng, [b], pos_frac=0.03, size_frac=0.03, drop=0.0)[0] for b in t]))
+    truths, frames, merged = _merged_crossing()
 
     def run(cfg):
         tr, err, held, ids = Tracker(cfg), [], [], set()
@@ -201,6 +229,64 @@ def test_a_merged_box_where_drones_cross_moves_the_track_but_keeps_its_size():
     # the merged box's centre, weighted down (occluded_noise), does not drag either track off its drone: both
     # come out of the crossing on their own ids
     assert ids == {1, 2}
+
+
+def test_a_drone_behind_a_merged_box_is_hidden_by_the_track_that_took_it():
+    truths, frames, merged = _merged_crossing()
+    tr = Tracker(TrackerConfig())
+    hidden_frames = 0
+    for f, (boxes, t, m) in enumerate(zip(frames, truths, merged)):
+        outs = tr.update(f / FPS, boxes, [0] * len(boxes))
+        seen = {o.id for o in outs if o.matched}
+        hidden = [o for o in outs if o.hidden_by is not None]
+        assert all(not o.matched and o.hidden_by in seen for o in hidden), f
+        if not m:
+            assert not hidden, f          # each drone has its own box: nothing is hidden
+            continue
+        o, = hidden                       # the merged box went to one track; the other lies behind it
+        g = 0 if o.id == 1 else 1
+        # its predicted box still covers its drone (what `dsops detect` then reports, marked hidden)
+        assert match_truth(t[g:g + 1], o.xyxy[None]) == [(0, 0)], f
+        hidden_frames += 1
+    assert hidden_frames == sum(merged) >= 12
+
+
+def test_a_coasting_track_is_hidden_only_inside_another_tracks_measured_box():
+    tr = Tracker(TrackerConfig(n_init=1, hidden_cover=0.5))
+    a, b = np.array([340.0, 90, 440, 150]), np.array([420.0, 100, 470, 130])   # two classes; b overlaps a's edge
+    tr.update(0.0, [a, b], [0, 1])
+    # b's drone is not seen; 40 % of its prediction lies inside a's box: it coasts, hidden by nothing
+    outs = {o.id: o for o in tr.update(0.1, [a], [0])}
+    assert outs[1].matched and not outs[2].matched and outs[2].hidden_by is None
+    # a's box moves over all of b's prediction: b is behind track 1 (a drone of any class hides it)
+    outs = {o.id: o for o in tr.update(0.2, [a + [30, 0, 30, 0]], [0])}
+    assert outs[1].matched and outs[2].hidden_by == 1
+    # nothing measured: both coast, neither hidden
+    outs = tr.update(0.3, [], [])
+    assert len(outs) == 2 and all(not o.matched and o.hidden_by is None for o in outs)
+
+
+def test_a_box_over_two_crossing_drones_goes_to_the_track_that_found_no_box_of_its_own():
+    # frame 36 of the quickstart's crossing: the far drone's own box pairs with its track, and the detector's second
+    # box spans both drones; the near track (no box of its own) takes that box, its size held, and is measured
+    tr = Tracker(TrackerConfig(n_init=1))
+    near, far = np.array([150.0, 170, 260, 230]), np.array([400.0, 180, 480, 224])
+    for k in range(10):   # near moves right, far left, 6 px a frame
+        step = np.array([6.0, 0, 6, 0]) * k
+        tr.update(k / FPS, [near + step, far - step], [0, 0])
+    step = np.array([6.0, 0, 6, 0]) * 10
+    own_far, merged = far - step, np.array([near[0] + 60, 168, far[2] - 60, 232])
+    outs = {o.id: o for o in tr.update(10 / FPS, [own_far, merged], [0, 0])}
+    assert outs[1].matched and outs[1].det_index == 1 and outs[1].size_held
+    assert outs[2].matched and outs[2].det_index == 0
+    # a looser second box of the far drone reaching only partly over the near one's prediction stays unpaired
+    tr2 = Tracker(TrackerConfig(n_init=1))
+    for k in range(10):
+        step = np.array([6.0, 0, 6, 0]) * k
+        tr2.update(k / FPS, [near + step, far - step], [0, 0])
+    loose = np.array([own_far[0] - 80, 176, own_far[2] + 4, 228])   # covers far wholly, 70 % of near's prediction
+    outs = {o.id: o for o in tr2.update(10 / FPS, [own_far, loose], [0, 0])}
+    assert not outs[1].matched and outs[2].det_index == 0
 
 
 @pytest.mark.parametrize("size_velocity", [False, True])
