@@ -12,8 +12,10 @@ filtered box width with a camera profile. Writes JSON Lines (one line per frame)
 
 An object is a track measured in this frame (a detection matched to it). A track that missed its detection coasts
 on the EKF's prediction for up to --max-misses frames; such predictions are counted but reported only with
---coast, and then marked "matched": false with "conf": null (the last detection's confidence is "last_conf") and
-the distance noted as predicted. A detection overlapping a live track's box starts no second track.
+--coast, or where the track is hidden behind another target (its prediction lies inside the box measured for
+another track: a drone passing behind a nearer one; "hidden_by" names that track; --no-hidden leaves them out).
+Both are marked "matched": false with "conf": null (the last detection's confidence is "last_conf") and the
+distance noted as predicted. A detection overlapping a live track's box starts no second track.
 
 examples:
   dsops detect clip.mp4 --model runs/adg/best.pt --camera synth --out dets.jsonl --save-video annotated.mp4
@@ -36,6 +38,9 @@ def add_arguments(p) -> None:
     p.add_argument("--coast", action="store_true",
                    help="also report coasting tracks (EKF prediction, no detection this frame), marked "
                         "matched: false, conf null")
+    p.add_argument("--no-hidden", action="store_true",
+                   help="do not report tracks hidden behind another target's box (reported by default, marked "
+                        "hidden_by, matched: false)")
     p.add_argument("--tracker", metavar="YAML", help="tracker + EKF noise config (schemas/tracker.schema.json); "
                                                      "the flags above override it")
     p.add_argument("--size-velocity", action="store_true",
@@ -81,7 +86,8 @@ def run(args) -> int:
     cfg = DetectConfig(conf=args.conf, iou=args.iou, track=not args.no_track, tracker=tracker,
                        camera=camera, widths=parse_widths(args.width),
                        refine=RefineConfig(enabled=args.refine, fill=args.refine_fill, max_zoom=args.refine_max_zoom,
-                                           max_targets=args.refine_max_targets), report_coasting=args.coast)
+                                           max_targets=args.refine_max_targets), report_coasting=args.coast,
+                       report_hidden=not args.no_hidden)
     backend = load_backend(args.model, args.imgsz)  # after every cheap check: loading a model takes seconds
     src = open_source(args.source, fps=args.fps)
     frames = src.frames if args.max_frames is None else itertools.islice(src.frames, args.max_frames)

@@ -4,8 +4,10 @@
         ...  # FrameRecord: frame, time_s, objects (track id, class, confidence, box, distance or why not)
 
 With tracking, an object is a confirmed track measured in this frame: its detection's confidence, its filtered box
-and the distance of that box. A track that found no detection this frame coasts on the EKF's prediction; it is
-reported only with ``report_coasting`` (``dsops detect --coast``), and then marked: ``matched`` false,
+and the distance of that box. A track that found no detection this frame coasts on the EKF's prediction. It is
+reported when it is hidden behind another target (its prediction lies inside the box measured for another track:
+a drone passing behind a nearer one; ``report_hidden``, on by default, ``hidden_by`` names that track), and any
+coasting track with ``report_coasting`` (``dsops detect --coast``). Either is marked: ``matched`` false,
 ``coast_frames`` > 0, ``conf`` null (its last detection's confidence is ``last_conf``), and a distance, if any,
 noted as predicted. Every frame counts its coasting tracks, reported or not.
 
@@ -120,11 +122,13 @@ class DetectConfig:
     widths: dict = field(default_factory=dict)  # per-class width overrides, metres (None = unknown)
     refine: RefineConfig = field(default_factory=RefineConfig)  # zoomed re-detection of small targets
     report_coasting: bool = False         # also report tracks coasting on the prediction (marked matched: false)
+    report_hidden: bool = True            # report coasting tracks hidden behind a measured one (marked hidden_by)
 
     def to_dict(self) -> dict:
         return {"conf": self.conf, "iou": self.iou, "max_det": self.max_det, "track": self.track,
                 "tracker": self.tracker.to_dict(), "camera": self.camera.to_dict() if self.camera else None,
-                "widths": dict(self.widths), "refine": self.refine.to_dict(), "report_coasting": self.report_coasting}
+                "widths": dict(self.widths), "refine": self.refine.to_dict(), "report_coasting": self.report_coasting,
+                "report_hidden": self.report_hidden}
 
 
 @dataclass(frozen=True)
@@ -139,12 +143,13 @@ class ObjectRecord:
     matched: bool = True                  # False: a coasting track (predicted box, no detection this frame)
     coast_frames: int = 0                 # consecutive frames without a detection
     last_conf: float | None = None        # coasting: the confidence of the track's last detection
+    hidden_by: int | None = None          # coasting behind the target of this track id (its box covers this one)
 
     def to_dict(self) -> dict:
         return {"track_id": self.track_id, "cls": self.cls, "name": self.name, "conf": _round(self.conf, 5),
                 "xyxy": [round(float(v), 3) for v in self.xyxy], "distance_m": _round(self.distance_m, 4),
                 "distance_note": self.distance_note, "matched": self.matched, "coast_frames": self.coast_frames,
-                "last_conf": _round(self.last_conf, 5)}
+                "last_conf": _round(self.last_conf, 5), "hidden_by": self.hidden_by}
 
 
 def _round(v: float | None, digits: int) -> float | None:
@@ -188,8 +193,9 @@ def detect_stream(frames, backend, cfg: DetectConfig) -> Iterator[FrameRecord]:
         if tracker is not None:
             for o in tracker.update(fr.time_s, dets.xyxy, dets.cls, dets.conf):
                 coasting += not o.matched
-                if o.matched or cfg.report_coasting:
-                    objs.append(_record(o.id, o.cls, names, o.conf, o.xyxy, ranger, o.misses, o.size_held))
+                if o.matched or cfg.report_coasting or (cfg.report_hidden and o.hidden_by is not None):
+                    objs.append(_record(o.id, o.cls, names, o.conf, o.xyxy, ranger, o.misses, o.size_held,
+                                        o.hidden_by))
         else:
             for b, c, s in zip(dets.xyxy, dets.cls, dets.conf):
                 objs.append(_record(None, int(c), names, float(s), b, ranger, 0))
@@ -197,10 +203,12 @@ def detect_stream(frames, backend, cfg: DetectConfig) -> Iterator[FrameRecord]:
                           coasting)
 
 
-def _record(tid, cls, names, conf, xyxy, ranger, coast_frames: int, size_held: bool = False) -> ObjectRecord:
+def _record(tid, cls, names, conf, xyxy, ranger, coast_frames: int, size_held: bool = False,
+            hidden_by: int | None = None) -> ObjectRecord:
     """One reported object; ``coast_frames`` > 0: a coasting track, whose box and distance are predictions and whose
-    ``conf`` (its last detection's) is kept apart as ``last_conf``. ``size_held``: measured, but its box overlapped
-    another track's, so its width (and distance) are the track's prediction, which the note says."""
+    ``conf`` (its last detection's) is kept apart as ``last_conf``; ``hidden_by``: the track whose box hides it.
+    ``size_held``: measured, but its box overlapped another track's, so its width (and distance) are the track's
+    prediction, which the note says."""
     name = names[cls] if 0 <= cls < len(names) else f"class{cls}"
     if ranger is None:
         d, note = None, "no camera profile given (--camera)"
@@ -209,23 +217,27 @@ def _record(tid, cls, names, conf, xyxy, ranger, coast_frames: int, size_held: b
         d, note = r.distance_m, r.reason
     matched = coast_frames == 0
     if not matched and d is not None:
-        note = f"predicted: the track's box {coast_frames} frame(s) after its last detection"
+        note = f"predicted: the track's box {coast_frames} frame(s) after its last detection" + (
+            f", hidden behind track {hidden_by}" if hidden_by is not None else "")
     elif size_held and d is not None:
         note = "predicted width: the detection overlaps another track's box (crossing), only its centre was measured"
     return ObjectRecord(tid, int(cls), name, float(conf) if matched else None, tuple(float(v) for v in xyxy), d,
-                        note, matched, coast_frames, None if matched else float(conf))
+                        note, matched, coast_frames, None if matched else float(conf),
+                        None if matched else hidden_by)
 
 
 @dataclass
 class RunCounts:
     """A run's counts, each kind apart: measured objects (a detection this frame), coasting predictions (confirmed
-    tracks without one; counted whether reported or not) and distinct tracks."""
+    tracks without one; counted whether reported or not), those reported as hidden behind another target, and
+    distinct tracks."""
     tracked: bool = True
     frames: int = 0
     measured: int = 0
     with_distance: int = 0      # measured objects with a distance
     coasting: int = 0
     coasting_reported: int = 0
+    hidden_reported: int = 0    # of coasting_reported: hidden behind another track's measured box
     track_ids: set = field(default_factory=set)
 
     def add(self, rec: FrameRecord) -> None:
@@ -239,19 +251,27 @@ class RunCounts:
                 self.with_distance += o.distance_m is not None
             else:
                 self.coasting_reported += 1
+                self.hidden_reported += o.hidden_by is not None
 
     def to_dict(self) -> dict:
         return {"frames": self.frames, "objects": self.measured + self.coasting_reported, "measured": self.measured,
                 "with_distance": self.with_distance, "coasting": self.coasting,
-                "coasting_reported": self.coasting_reported, "tracks": len(self.track_ids) if self.tracked else None}
+                "coasting_reported": self.coasting_reported, "hidden_reported": self.hidden_reported,
+                "tracks": len(self.track_ids) if self.tracked else None}
 
     def line(self) -> str:
         if not self.tracked:
             return (f"{self.frames} frames: {self.measured} detections ({self.with_distance} with a distance), raw "
                     "(no tracking)")
         head = f"{self.frames} frames: {self.measured} measured objects ({self.with_distance} with a distance)"
-        shown = ("reported, matched: false" if self.coasting_reported
-                 else "not reported; --coast reports them" if self.coasting else "")
+        hidden = f"{self.hidden_reported} hidden behind another target" if self.hidden_reported else ""
+        rest = self.coasting - self.hidden_reported
+        if self.coasting_reported > self.hidden_reported:
+            shown = "reported, matched: false" + (f"; {hidden}" if hidden else "")
+        elif hidden:
+            shown = f"{hidden}, reported" + (f"; the other {rest} not (--coast reports them)" if rest else "")
+        else:
+            shown = "not reported; --coast reports them" if self.coasting else ""
         n = len(self.track_ids)
         return (head + f", {self.coasting} coasting predictions" + (f" ({shown})" if shown else "")
                 + f", {n} track{'' if n == 1 else 's'}")
@@ -259,7 +279,7 @@ class RunCounts:
 
 # --- output --------------------------------------------------------------------------------------------------
 CSV_FIELDS = ("frame", "time_s", "source", "track_id", "cls", "name", "conf", "x1", "y1", "x2", "y2",
-              "distance_m", "distance_note", "matched", "coast_frames", "last_conf")
+              "distance_m", "distance_note", "matched", "coast_frames", "last_conf", "hidden_by")
 
 
 class RecordWriter:
@@ -285,7 +305,7 @@ class RecordWriter:
             blank = {k: "" if v is None else v for k, v in d.items()}
             self._csv.writerow([rec.frame, round(rec.time_s, 6), rec.source, blank["track_id"], o.cls, o.name,
                                 blank["conf"], *d["xyxy"], blank["distance_m"], blank["distance_note"],
-                                int(o.matched), o.coast_frames, blank["last_conf"]])
+                                int(o.matched), o.coast_frames, blank["last_conf"], blank["hidden_by"]])
 
     def close(self, ok: bool = True) -> None:
         self._f.flush()
@@ -328,7 +348,8 @@ def annotate(rgb: np.ndarray, rec: FrameRecord, fps: float | None = None) -> np.
         col = palette(o.track_id, o.cls)
         cv2.rectangle(img, (x1, y1), (x2, y2), col, th if o.matched else 1, cv2.LINE_AA)
         label = (f"#{o.track_id} " if o.track_id is not None else "") + o.name
-        label += f" {o.conf:.2f}" if o.matched else f" coast {o.coast_frames}"
+        label += (f" {o.conf:.2f}" if o.matched else f" hidden by #{o.hidden_by}" if o.hidden_by is not None
+                  else f" coast {o.coast_frames}")
         if o.distance_m is not None:
             label += f" {'' if o.matched else '~'}{o.distance_m:.2f} m"
         (tw, tht), _ = cv2.getTextSize(label, cv2.FONT_HERSHEY_SIMPLEX, scale, th)

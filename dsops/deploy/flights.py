@@ -3,7 +3,8 @@
 Two flights (dsops/synth): an axial approach (one drone along the optical axis, ``axial_m`` = from, to) and a
 crossing pass (two drones of one class on one image row, at ``crossing_m`` = near, far metres; mid-way the near one
 hides part of the far one). Each goes through ``detect_stream`` (dsops/deploy/detect.py, its default reporting:
-tracks measured in the frame) and is scored per frame against the rendered truth:
+tracks measured in the frame, and tracks hidden behind another's measured box) and is scored per frame against
+the rendered truth:
 
   detection rate   true drones matched by a reported object (IoU >= ``iou_match``, one to one) / true drones
   extra per true   reported objects matched to no true drone / true drones
@@ -82,6 +83,7 @@ class _Score:
     found: int = 0
     reported: int = 0
     coasting: int = 0
+    hidden: int = 0
     latency_ms: list = field(default_factory=list)
     assign: list = field(default_factory=list)          # per frame {drone: track id}
     errors: list = field(default_factory=list)          # (true distance, relative error)
@@ -129,6 +131,7 @@ def run_flight(backend: Backend, cfg: FlightsConfig, name: str) -> dict:
         s.found += len(pairs)
         s.reported += len(shown)
         s.coasting += rec.coasting
+        s.hidden += sum(o.hidden_by is not None for o in shown)
         s.latency_ms.append(rec.latency_ms)
         s.assign.append({g: shown[e].track_id for g, e in pairs.items()})
         for g, o in enumerate(objs):
@@ -152,7 +155,7 @@ def _summary(cfg: FlightsConfig, name: str, s: _Score, truth: list) -> dict:
             "width_px": [round(min(width), 1), round(max(width), 1)],
             "true_objects": s.true, "found": s.found, "detection_rate": s.found / max(s.true, 1),
             "reported": s.reported, "extra_objects": s.reported - s.found,
-            "extra_per_true": (s.reported - s.found) / max(s.true, 1), "coasting": s.coasting,
+            "extra_per_true": (s.reported - s.found) / max(s.true, 1), "coasting": s.coasting, "hidden": s.hidden,
             "tracks": len({i for a in s.assign for i in a.values()}), "id_switches": id_switches(s.assign),
             "range": range_error_stats(s.errors, cfg.bands_m), "latency_ms_mean": lat,
             "fps": 1000.0 / lat if lat else None, "series": s.series}

@@ -117,7 +117,7 @@ def test_measured_objects_only_unless_coasting_is_asked_for(axial_clip, tmp_path
     for r in recs:
         counts.add(r)
     assert counts.to_dict() == {"frames": 90, "objects": n_meas, "measured": n_meas, "with_distance": n_meas,
-                                "coasting": n_coast, "coasting_reported": 0, "tracks": 1}
+                                "coasting": n_coast, "coasting_reported": 0, "hidden_reported": 0, "tracks": 1}
     assert counts.line() == (f"90 frames: {n_meas} measured objects ({n_meas} with a distance), {n_coast} coasting "
                              "predictions (not reported; --coast reports them), 1 track")
 
@@ -157,6 +157,69 @@ def test_measured_objects_only_unless_coasting_is_asked_for(axial_clip, tmp_path
         o["conf"] = 0.9   # a frozen confidence presented as a measurement
     with pytest.raises(UsageError):
         validate(bad, "detections")
+
+
+class ReplayBackend(Backend):
+    """Replays given boxes (class 0, confidence 0.8), one list per frame, whatever the pixels."""
+    kind = "replay"
+
+    def __init__(self, frames):
+        self.names, self.imgsz, self.frames, self.i = NAMES, (320, 320), frames, 0
+
+    def detect(self, rgb, conf=0.25, iou=0.7, max_det=300):
+        boxes = np.asarray(self.frames[self.i], np.float32).reshape(-1, 4)
+        self.i += 1
+        return Detections(boxes, np.full(len(boxes), 0.8, np.float32), np.zeros(len(boxes), np.int64))
+
+
+def test_a_drone_hidden_behind_a_nearer_one_is_reported_marked_unless_asked_not_to(tmp_path):
+    from dsops.deploy.detect import Frame
+    from dsops.deploy.simulate import crossing_pass
+    from dsops.optics.camera import get_camera
+
+    # the crossing pass where the detector draws one box over both drones while they overlap
+    truths = crossing_pass(frames=90, near_m=8.0, far_m=11.0)
+    merged = [float(np.prod(np.clip(np.minimum(t[0, 2:], t[1, 2:]) - np.maximum(t[0, :2], t[1, :2]), 0, None)))
+              > 0.2 * float(np.prod(t[1, 2:] - t[1, :2])) for t in truths]
+    boxes = [[[*np.minimum(t[0, :2], t[1, :2]), *np.maximum(t[0, 2:], t[1, 2:])]] if m else list(t)
+             for t, m in zip(truths, merged)]
+    blank = np.zeros((480, 640, 3), np.uint8)
+    cam = get_camera("synth-vga")
+    runs = {}
+    for hidden in (True, False):
+        frames = (Frame(i, i / 30.0, f"f{i}", blank) for i in range(len(truths)))
+        runs[hidden] = list(detect_stream(frames, ReplayBackend(boxes),
+                                          DetectConfig(camera=cam, report_hidden=hidden)))
+    recs = runs[True]
+    shown = [[o for o in r.objects if o.hidden_by is not None] for r in recs]
+    n_merged = sum(merged)
+    assert n_merged >= 12
+    for r, h, m in zip(recs, shown, merged):
+        assert len(h) == int(m), r.frame            # the drone behind the merged box, in each merged frame only
+        for o in h:
+            measured = next(x for x in r.objects if x.matched)
+            assert (o.matched, o.conf, o.last_conf, o.hidden_by) == (False, None, pytest.approx(0.8), measured.track_id)
+            assert o.coast_frames >= 1 and o.distance_note.endswith(f"hidden behind track {measured.track_id}")
+    # the far drone (11 m) is ranged from its held width while hidden: within 5 % of the truth
+    far = [o.distance_m for h in shown for o in h]
+    assert np.mean(np.abs(np.array(far) / 11.0 - 1)) < 0.05
+    # --no-hidden: the same measured objects, nothing coasting reported
+    assert [[o for o in r.objects if o.matched] for r in recs] == [list(r.objects) for r in runs[False]]
+    counts = RunCounts()
+    for r in recs:
+        counts.add(r)
+    assert counts.hidden_reported == counts.coasting_reported == n_merged
+    assert counts.coasting >= n_merged
+    rest = counts.coasting - n_merged
+    assert (f"{counts.coasting} coasting predictions ({n_merged} hidden behind another target, reported"
+            + (f"; the other {rest} not (--coast reports them))" if rest else ")")) in counts.line()
+    w = RecordWriter(tmp_path / "h.jsonl")
+    for r in recs:
+        w.write(r)
+    w.close()
+    docs = read_records(tmp_path / "h.jsonl")   # the schema takes hidden_by on coasting objects
+    assert sum(o["hidden_by"] is not None for d in docs for o in d["objects"]) == n_merged
+    assert annotate(blank, recs[[i for i, m in enumerate(merged) if m][0]]).shape == (480, 640, 3)
 
 
 def test_jsonl_and_csv_outputs(axial_clip, tmp_path):

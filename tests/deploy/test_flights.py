@@ -56,7 +56,8 @@ def test_flights_scored_against_truth(tmp_path):
     assert rep["overall"]["extra_per_true"] == 0
     # found: every frame the oracle saw the drone, less the 2 frames before a track is confirmed (10 % missed)
     for f in (axial, cross):
-        assert 0.8 <= f["detection_rate"] <= 0.93 and f["found"] + f["coasting"] <= f["true_objects"]
+        assert 0.8 <= f["detection_rate"] <= 0.93
+        assert f["found"] + f["coasting"] - f["hidden"] <= f["true_objects"]   # coasting ones unreported, unscored
     # 3 % box noise -> a few % range error; bands by true distance
     r = rep["overall"]["range"]
     assert r["mean_rel_error"] < 0.04 and r["n"] == axial["found"] + cross["found"]
