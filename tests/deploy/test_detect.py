@@ -282,10 +282,11 @@ def test_cli_detect_with_onnx(axial_clip, tiny_onnx, tmp_path, capsys):
     rc = main(["detect", str(axial_clip / "images"), "--model", str(tiny_onnx), "--camera", "synth",
                "--conf", "0.0", "--max-frames", "6", "--out", str(tmp_path / "d.jsonl"),
                "--save-images", str(tmp_path / "vis"), "--save-video", str(tmp_path / "vis.mp4"), "--n-init", "1",
-               "--tracker", str(tracker), "--refine", "--refine-fill", "0.25", "--coast", "--json"])
+               "--tracker", str(tracker), "--refine", "--refine-fill", "0.25", "--coast", "--no-hidden", "--json"])
     assert rc == 0
     doc = json.loads(capsys.readouterr().out)
     assert doc["frames"] == 6 and doc["backend"] == "onnx" and doc["config"]["report_coasting"] is True
+    assert doc["config"]["report_hidden"] is False
     assert doc["objects"] == doc["measured"] + doc["coasting_reported"] and doc["coasting_reported"] == doc["coasting"]
     tc = doc["config"]["tracker"]
     assert (tc["match"], tc["n_init"], tc["ekf"]["q_acc"], tc["ekf"]["size_velocity"]) == ("iou", 1, 3.0, True)
