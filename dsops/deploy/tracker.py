@@ -12,7 +12,7 @@ Per frame (time t):
      0.3 or by ``same_target_overlap`` (intersection over the smaller box): its target after a manoeuvre the filter
      lags or a jump in box size the gate refuses. A leftover box covering a track paired in the first pass is
      that track's second box and stays unpaired, unless it is larger than the paired track's box and covers this
-     track as much: the detector's one box over two crossing drones, which may go to this track;
+     (confirmed) track as much: the detector's one box over two crossing drones, which may go to this track;
   3. matched tracks update; a tentative track with n_init hits is confirmed and gets the next id. A box that
      overlaps another confirmed track's prediction by ``occlusion_overlap`` updates only its track's centre, with
      ``occluded_noise`` times the usual std where its width is off the prediction by ``occluded_size_change``:
@@ -175,8 +175,10 @@ class Tracker:
             cover = box_overlap(xyxy[di], paired)
             covers_paired, j = cover.max(1), cover.argmax(1)
             area = lambda b: (b[:, 2] - b[:, 0]) * (b[:, 3] - b[:, 1])
-            # larger than the paired track's box (no part of its drone) and over this track as much as over it
-            spans = (area(xyxy[di]) > area(paired[j]))[None, :] & (ov >= covers_paired[None, :])
+            # larger than the paired track's box (no part of its drone) and over this track as much as over it, this
+            # track being a confirmed drone (a tentative one beside a drone is often born on part of it)
+            confirmed = np.array([self.tracks[k].confirmed for k in ti])[:, None]
+            spans = confirmed & (area(xyxy[di]) > area(paired[j]))[None, :] & (ov >= covers_paired[None, :])
             ok &= (covers_paired < self.cfg.same_target_overlap)[None, :] | spans
         rows, cols = linear_sum_assignment(-np.where(ok, ov, 0.0))
         for r, col in zip(rows, cols):

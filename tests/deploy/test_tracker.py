@@ -287,6 +287,15 @@ def test_a_box_over_two_crossing_drones_goes_to_the_track_that_found_no_box_of_i
     loose = np.array([own_far[0] - 80, 176, own_far[2] + 4, 228])   # covers far wholly, 70 % of near's prediction
     outs = {o.id: o for o in tr2.update(10 / FPS, [own_far, loose], [0, 0])}
     assert not outs[1].matched and outs[2].det_index == 0
+    # a tentative track beside a drone (born on a part box at its edge, as on the 3 m frames of the axial clip)
+    # takes no box spanning that drone: it is no second drone yet, and would be confirmed on the drone's boxes
+    tr3 = Tracker(TrackerConfig())
+    drone = np.array([200.0, 200, 360, 270])
+    for k in range(3):
+        tr3.update(k / FPS, [drone], [0])
+    tr3.update(3 / FPS, [drone, [362.0, 210, 440, 240]], [0, 0])   # a part box just off the drone's right edge
+    outs = tr3.update(4 / FPS, [drone, [230.0, 202, 430, 272]], [0, 0])   # the drone's own box and a looser one
+    assert [o.id for o in outs] == [1] and len(tr3.tracks) == 1       # the tentative track found nothing: it ends
 
 
 @pytest.mark.parametrize("size_velocity", [False, True])
