@@ -125,6 +125,10 @@ class TrackOutput:
     hidden_by: int | None = None  # coasting: the id of the track whose measured box covers this one's prediction
 
 
+def _area(xyxy: np.ndarray) -> np.ndarray:
+    return (xyxy[:, 2] - xyxy[:, 0]) * (xyxy[:, 3] - xyxy[:, 1])
+
+
 def _assign(cost: np.ndarray, miss: float) -> list[tuple[int, int]]:
     """Minimum-cost (row, column) pairs of ``cost`` (rows: tracks, columns: detections) where leaving a row or a
     column unpaired costs ``miss``: the (R + C) x (C + R) matrix [[cost, miss on the diagonal], [miss on the
@@ -174,11 +178,10 @@ class Tracker:
             paired = np.array(paired)
             cover = box_overlap(xyxy[di], paired)
             covers_paired, j = cover.max(1), cover.argmax(1)
-            area = lambda b: (b[:, 2] - b[:, 0]) * (b[:, 3] - b[:, 1])
             # larger than the paired track's box (no part of its drone) and over this track as much as over it, this
             # track being a confirmed drone (a tentative one beside a drone is often born on part of it)
             confirmed = np.array([self.tracks[k].confirmed for k in ti])[:, None]
-            spans = confirmed & (area(xyxy[di]) > area(paired[j]))[None, :] & (ov >= covers_paired[None, :])
+            spans = confirmed & (_area(xyxy[di]) > _area(paired[j]))[None, :] & (ov >= covers_paired[None, :])
             ok &= (covers_paired < self.cfg.same_target_overlap)[None, :] | spans
         rows, cols = linear_sum_assignment(-np.where(ok, ov, 0.0))
         for r, col in zip(rows, cols):
