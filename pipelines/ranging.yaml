@@ -11,21 +11,22 @@
 # zoom-ekf-sv, f/s calibrated from 8 frames = zoom-cal.
 #
 # Wall time on 2 CPU cores. Measured (2026-12-15, the recipe's header): training 88 min in bf16 (the record does not
-# name the CPU; bf16 at that rate points to one with AMX). The rest is estimated, not measured as a whole: synth 4-7 min (2400 renders at 5.7 img/s measured
-# with 2 workers on a busy 2-core AMD EPYC), ingest + split about 1 min, range_eval about 12 min (1535 frames at
-# ~0.45 s: the README's 224 ms whole frame + ~200 ms refinement, + rendering) -> about 1 h 45 min in all on the
-# AMX machine. This pipeline was NOT run end to end here (no CPU to spare when it was written): `dsops run
-# pipelines/ranging.yaml --dry-run` plans it, and tests/pipeline/test_ranging_pipeline.py checks that its stages
-# are the recipe header's commands and the recipe file's settings, and (shrunk to 24 small images) that its data
-# stages write the same manifest and split versions as those commands. The README's figures come from the
+# name the CPU; bf16 at that rate points to one with AMX). Measured 2026-12-17 on a 2-core AMD EPYC without AMX
+# (fp32), this pipeline's own run, stopped in its second training epoch: synth_random 116 s, synth_fixed 84 s,
+# ingest 35 s, split 0.6 s; training epoch 1 829 s (with about 4 min of compiling), epoch 2 at 3.0-3.3 img/s
+# (about 650 s an epoch). So training there takes about 2 h 5 min (829 s + 10 x 650 s + 6 validations), and the
+# whole pipeline about 2 h 20 min with range_eval (not measured: about 12 min, 1535 frames at ~0.45 s, the
+# README's 224 ms whole frame + ~200 ms refinement + rendering). This pipeline has NOT been run end to end: `dsops
+# run pipelines/ranging.yaml --dry-run` plans it, and tests/pipeline/test_ranging_pipeline.py checks that its
+# stages are the recipe header's commands and the recipe file's settings, and (shrunk to 24 small images) that its
+# data stages write the same manifest and split versions as those commands. The README's figures come from the
 # header's commands, run one by one.
 #
 # precision: auto, where the recipe says bf16. auto is bf16 on CPUs with AMX (so on the measured machine it
 # trains exactly as the table's detector did) and fp32 elsewhere (bf16 without AMX is emulated and slow). On a CPU
 # without AMX the detector is therefore trained in fp32: same data, split, recipe and seed, but not the measured
-# model (its figures may differ as another training run's would; not measured), and training takes longer (not
-# measured: the quickstart's fp32 rate at 320 px on a 2-core AMD EPYC, 11.2 img/s, over the 4x pixels of 640 px
-# suggests about 2 h 15 min). The recipe's `deterministic: false` and `compile: true` mean no run reproduces the
+# model (its figures may differ as another training run's would; not measured), and training takes longer (about
+# 2 h 5 min, from its first two epochs above). The recipe's `deterministic: false` and `compile: true` mean no run reproduces the
 # table bit for bit, on any machine. range_eval's inference is fp32 either way (as when the table was measured).
 name: ranging
 stages:
