@@ -1,5 +1,5 @@
 # dsops quickstart: synthetic drones -> manifest -> validation -> split -> curate -> train -> evaluate -> INT8 export
-# -> deploy_eval, on 2 CPU cores (16-24 min on an AMD EPYC without AMX; test mAP50 0.87, INT8 within 0.3 points; see the
+# -> deploy_eval, on 2 CPU cores (15-24 min on an AMD EPYC without AMX; test mAP50 0.87, INT8 within 0.3 points; see the
 # README), nothing downloaded.
 #
 #   dsops run pipelines/quickstart.yaml              # outputs, lock file and logs in ./work/quickstart/
