@@ -17,7 +17,13 @@ def _intersection(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray,
     lt = np.maximum(a[:, None, :2], b[None, :, :2])
     rb = np.minimum(a[:, None, 2:], b[None, :, 2:])
     inter = np.prod(np.clip(rb - lt, 0, None), axis=2)
-    return inter, np.prod(a[:, 2:] - a[:, :2], axis=1), np.prod(b[:, 2:] - b[:, :2], axis=1)
+    return inter, box_area(a), box_area(b)
+
+
+def box_area(a) -> np.ndarray:
+    """Areas (len(a),) of xyxy boxes."""
+    a = _as_boxes(a)
+    return np.prod(a[:, 2:] - a[:, :2], axis=1)
 
 
 def box_iou(a, b) -> np.ndarray:

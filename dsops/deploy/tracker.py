@@ -37,7 +37,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from dsops.deploy.ekf import BoxEKF, EKFConfig, xyxy_to_z
-from dsops.core.geometry import box_coverage, box_iou, box_overlap
+from dsops.core.geometry import box_area, box_coverage, box_iou, box_overlap
 
 CHI2_4DOF = {0.95: 9.488, 0.99: 13.277, 0.999: 18.467}
 _BIG = 1e9
@@ -125,10 +125,6 @@ class TrackOutput:
     hidden_by: int | None = None  # coasting: the id of the track whose measured box covers this one's prediction
 
 
-def _area(xyxy: np.ndarray) -> np.ndarray:
-    return (xyxy[:, 2] - xyxy[:, 0]) * (xyxy[:, 3] - xyxy[:, 1])
-
-
 def _assign(cost: np.ndarray, miss: float) -> list[tuple[int, int]]:
     """Minimum-cost (row, column) pairs of ``cost`` (rows: tracks, columns: detections) where leaving a row or a
     column unpaired costs ``miss``: the (R + C) x (C + R) matrix [[cost, miss on the diagonal], [miss on the
@@ -181,7 +177,7 @@ class Tracker:
             # larger than the paired track's box (no part of its drone) and over this track as much as over it, this
             # track being a confirmed drone (a tentative one beside a drone is often born on part of it)
             confirmed = np.array([self.tracks[k].confirmed for k in ti])[:, None]
-            spans = confirmed & (_area(xyxy[di]) > _area(paired[j]))[None, :] & (ov >= covers_paired[None, :])
+            spans = confirmed & (box_area(xyxy[di]) > box_area(paired[j]))[None, :] & (ov >= covers_paired[None, :])
             ok &= (covers_paired < self.cfg.same_target_overlap)[None, :] | spans
         rows, cols = linear_sum_assignment(-np.where(ok, ov, 0.0))
         for r, col in zip(rows, cols):
