@@ -11,23 +11,19 @@
 # zoom-ekf-sv, f/s calibrated from 8 frames = zoom-cal.
 #
 # Wall time on 2 CPU cores. Measured (2026-12-15, the recipe's header): training 88 min in bf16 (the record does not
-# name the CPU; bf16 at that rate points to one with AMX). Measured 2026-12-17 on a 2-core AMD EPYC without AMX
-# (fp32), this pipeline's own run, stopped in its second training epoch: synth_random 116 s, synth_fixed 84 s,
-# ingest 35 s, split 0.6 s; training epoch 1 829 s (with about 4 min of compiling), epoch 2 at 3.0-3.3 img/s
-# (about 650 s an epoch). So training there takes about 2 h 5 min (829 s + 10 x 650 s + 6 validations), and the
-# whole pipeline about 2 h 20 min with range_eval (not measured: about 12 min, 1535 frames at ~0.45 s, the
-# README's 224 ms whole frame + ~200 ms refinement + rendering). This pipeline has NOT been run end to end: `dsops
-# run pipelines/ranging.yaml --dry-run` plans it, and tests/pipeline/test_ranging_pipeline.py checks that its
-# stages are the recipe header's commands and the recipe file's settings, and (shrunk to 24 small images) that its
-# data stages write the same manifest and split versions as those commands. The README's figures come from the
-# header's commands, run one by one.
+# name the CPU; bf16 at that rate points to one with AMX). Run end to end 2026-12-17 on a 2-core AMD EPYC without
+# AMX (fp32), fresh clone, exit 0: 2 h 32 min in all. synth_random 104 s, synth_fixed 75 s, ingest 31 s, split
+# 0.5 s, train 8502 s (epochs 1-5 at 3.0-3.3 img/s, 6-11 at 2.2-2.5 img/s with nothing else running: the machine
+# slowed), range_eval 418 s. That fp32 model's table is in the README (zoom-raw 2.73 % / 2.80 %, against the bf16
+# model's 0.98 % / 2.23 %). tests/pipeline/test_ranging_pipeline.py checks that the stages are the recipe header's
+# commands and the recipe file's settings, and (shrunk to 24 small images) that its data stages write the same
+# manifest and split versions as those commands.
 #
 # precision: auto, where the recipe says bf16. auto is bf16 on CPUs with AMX (so on the measured machine it
 # trains exactly as the table's detector did) and fp32 elsewhere (bf16 without AMX is emulated and slow). On a CPU
 # without AMX the detector is therefore trained in fp32: same data, split, recipe and seed, but not the measured
-# model (its figures may differ as another training run's would; not measured), and training takes longer (about
-# 2 h 5 min, from its first two epochs above). The recipe's `deterministic: false` and `compile: true` mean no run reproduces the
-# table bit for bit, on any machine. range_eval's inference is fp32 either way (as when the table was measured).
+# model; its ranging figures came out worse (above), and training takes longer. The recipe's `deterministic:
+# false` and `compile: true` mean no run reproduces the table bit for bit, on any machine. range_eval's inference is fp32 either way (as when the table was measured).
 name: ranging
 stages:
   synth_random:
