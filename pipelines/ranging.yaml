@@ -23,7 +23,8 @@
 # trains exactly as the table's detector did) and fp32 elsewhere (bf16 without AMX is emulated and slow). On a CPU
 # without AMX the detector is therefore trained in fp32: same data, split, recipe and seed, but not the measured
 # model; its ranging figures came out worse (above), and training takes longer. The recipe's `deterministic:
-# false` and `compile: true` mean no run reproduces the table bit for bit, on any machine. range_eval's inference is fp32 either way (as when the table was measured).
+# false` and `compile: true` mean no run reproduces the table bit for bit, on any machine. range_eval's inference
+# is fp32 either way (as when the table was measured).
 name: ranging
 stages:
   synth_random:
