@@ -24,7 +24,7 @@ import numpy as np
 from dsops.core.errors import UsageError
 from dsops.deploy.detect import DetectConfig, Frame, detect_stream
 from dsops.deploy.metrics import id_switches, match_truth, range_error_stats
-from dsops.deploy.refine import RefineConfig
+from dsops.deploy.refine import RefineKeys
 from dsops.inference import Backend
 from dsops.deploy.tracker import TrackerConfig
 from dsops.optics.camera import get_camera
@@ -38,7 +38,8 @@ GOALS = (("detection_rate", "all", ">=", 0.95), ("extra_per_true", "all", "<=", 
 
 
 @dataclass(frozen=True)
-class FlightsConfig:
+class FlightsConfig(RefineKeys):
+    """deploy_eval's params; with ``refine``, ``refine_fill`` and ``refine_max_zoom`` of RefineKeys."""
     camera: str = "synth-vga"              # camera profile name or YAML (the flights' and the ranging's)
     cls: str = "drone1"                    # the drones' class (a class the model knows)
     fps: float = 30.0
@@ -51,9 +52,6 @@ class FlightsConfig:
     conf: float = 0.25                     # detector confidence threshold
     imgsz: int | None = None               # network input size (None: the model's)
     size_velocity: bool = False            # EKF extension (constant-velocity box size)
-    refine: bool = False                   # zoom refinement (dsops/deploy/refine.py, `dsops detect --refine`)
-    refine_fill: float = RefineConfig.fill
-    refine_max_zoom: float = RefineConfig.max_zoom
     seed: int = 0                          # renders' seed
 
     def __post_init__(self):
@@ -61,10 +59,7 @@ class FlightsConfig:
             raise UsageError(f"crossing_m must be near < far, got {list(self.crossing_m)}")
         if list(self.bands_m) != sorted(self.bands_m) or len(self.bands_m) < 2:
             raise UsageError(f"bands_m must be at least two increasing edges, got {list(self.bands_m)}")
-        self.refine_config()  # checks fill and max_zoom
-
-    def refine_config(self) -> RefineConfig:
-        return RefineConfig(enabled=self.refine, fill=self.refine_fill, max_zoom=self.refine_max_zoom)
+        super().__post_init__()
 
     @classmethod
     def from_dict(cls, d: dict) -> "FlightsConfig":

@@ -38,7 +38,7 @@ from dsops.core.io import jsonable
 from dsops.deploy.ekf import EKFConfig
 from dsops.deploy.metrics import match_truth, mean_relative_error, range_error_stats
 from dsops.deploy.ranging import Measurement, Ranger, calibrate
-from dsops.deploy.refine import RefineConfig, refine
+from dsops.deploy.refine import RefineConfig, RefineKeys, refine
 from dsops.deploy.simulate import noisy
 from dsops.deploy.tracker import Tracker, TrackerConfig
 from dsops.inference import Backend
@@ -80,15 +80,13 @@ FLIGHTS = (Flight("0.5-5 m", "drone2", 12.0, 0.5, 5.0, 1.0, 0),) + tuple(
 
 
 @dataclass(frozen=True)
-class RangingConfig:
+class RangingConfig(RefineKeys):
+    """range_eval's params; ``refine`` (RefineKeys) adds the zoom-* columns."""
     flights: tuple[Flight, ...] = FLIGHTS
     fps: float = 30.0
     speed_scale: float = 1.0           # multiplies every flight's speed: larger = fewer frames
     conf: float = 0.25                 # detector confidence threshold
     imgsz: int | None = None           # detector input size (None: the model's)
-    refine: bool = False               # also the zoom-* columns (one more inference a frame)
-    refine_fill: float = RefineConfig.fill
-    refine_max_zoom: float = RefineConfig.max_zoom
     calibrate: int = 0                 # N frames of a separate flight for the *-cal columns (0: off)
     bands_m: tuple[float, ...] = (0.0, 1.0, 2.0, 5.0, 10.0, 20.0, 50.0)  # the report's and plot's distance bands
 
@@ -99,12 +97,11 @@ class RangingConfig:
             raise UsageError("fps and speed_scale must be > 0 and calibrate 0 (off) or at least 2 frames")
         if list(self.bands_m) != sorted(self.bands_m) or len(self.bands_m) < 2:
             raise UsageError(f"bands_m must be at least two increasing edges, got {list(self.bands_m)}")
-        RefineConfig(enabled=self.refine, fill=self.refine_fill, max_zoom=self.refine_max_zoom)  # checks them
+        super().__post_init__()
 
     @property
     def zoom(self) -> RefineConfig | None:
-        return RefineConfig(enabled=True, fill=self.refine_fill, max_zoom=self.refine_max_zoom) if self.refine \
-            else None
+        return self.refine_config() if self.refine else None
 
     @classmethod
     def from_dict(cls, d: dict) -> "RangingConfig":

@@ -42,6 +42,21 @@ class RefineConfig:
         return asdict(self)
 
 
+@dataclass(frozen=True)
+class RefineKeys:
+    """The refinement keys of a stage's params (deploy_eval's FlightsConfig, range_eval's RangingConfig): spelled,
+    defaulted and checked here once, as ``dsops detect --refine`` / ``--refine-fill`` / ``--refine-max-zoom``."""
+    refine: bool = False                       # zoom refinement on (one more inference per refined target)
+    refine_fill: float = RefineConfig.fill
+    refine_max_zoom: float = RefineConfig.max_zoom
+
+    def __post_init__(self):
+        self.refine_config()  # checks fill and max_zoom, on or off
+
+    def refine_config(self) -> RefineConfig:
+        return RefineConfig(enabled=self.refine, fill=self.refine_fill, max_zoom=self.refine_max_zoom)
+
+
 def crop_window(xyxy, frame_wh: tuple[int, int], input_side: int, cfg: RefineConfig) -> tuple[int, int, int] | None:
     """(x0, y0, side) of the square crop around a box, inside the frame, or None when it would not be finer than
     the full-frame letterbox by ``min_gain``, or when the frame is too small for the box to fill at most twice
