@@ -130,6 +130,9 @@ stages:
       # frame misses it (`dsops detect --refine`, its default crop: the box fills 30 % of it, at most 2x zoom)
       refine: true
       size_velocity: true      # the approach shrinks the box 7x in 2 s; the paper's random-walk size lags that ramp
+      # both flights once per seed (background, drone build, elevation, light), scores pooled: one seed is one draw
+      # of those, and one model's range error spans 2.7-11.7 % over seeds 0-5 (README)
+      seeds: [0, 1, 2]
     outputs:
       report: deploy_eval/report.json
       plot: deploy_eval/flights.png

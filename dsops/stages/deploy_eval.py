@@ -7,8 +7,8 @@ KIND = "deploy_eval"
 INPUTS = ("model",)                # a model file (.onnx, .pt, .rknn) or an export folder (export.export)
 OUTPUTS = {"report": "report.json", "plot": "flights.png"}
 PARAMS_SCHEMA = "stage-deploy-eval"
-DESCRIPTION = ("fly rendered drones past a model (an axial approach, a two-drone crossing): detection rate, extra "
-               "objects, ID switches, range error per distance band, FPS; report + plot")
+DESCRIPTION = ("fly rendered drones past a model (an axial approach, a two-drone crossing, once per seed): detection "
+               "rate, extra objects, ID switches, range error per distance band, FPS; report + plot")
 
 
 def run(params: dict, inputs: dict[str, Path], outputs: dict[str, Path], *, context) -> dict:
@@ -25,14 +25,14 @@ def run(params: dict, inputs: dict[str, Path], outputs: dict[str, Path], *, cont
     plot_flights(report, outputs["plot"])
     o = report["overall"]
     for f in report["flights"]:
-        context.log.info("%s: %d frames, %d-%d px (%.1f-%.1f m); found %.1f %%, %.3f extra per true, %d tracks, "
-                         "%d ID switches, mean range error %s", f["name"], f["frames"], *f["width_px"],
-                         *f["distance_m"], 100 * f["detection_rate"], f["extra_per_true"], f["tracks"],
+        context.log.info("%s, seed %d: %d frames, %d-%d px (%.1f-%.1f m); found %.1f %%, %.3f extra per true, %d "
+                         "tracks, %d ID switches, mean range error %s", f["name"], f["seed"], f["frames"],
+                         *f["width_px"], *f["distance_m"], 100 * f["detection_rate"], f["extra_per_true"], f["tracks"],
                          f["id_switches"], _pct(f["range"]["mean_rel_error"]))
     missed = [f"{g['metric']} ({g['flight']}) {g['value']} not {g['target']}" for g in report["goals"] if not g["met"]]
     if missed:
         context.log.warning("goals not met: %s", "; ".join(missed))
-    return {"model": model.name, "detection_rate": round(o["detection_rate"], 4),
+    return {"model": model.name, "flights": o["flights"], "detection_rate": round(o["detection_rate"], 4),
             "extra_per_true": round(o["extra_per_true"], 4), "id_switches": o["id_switches"],
             "range_mean_rel_error": o["range"]["mean_rel_error"], "fps": round(o["fps"], 2),
             "goals_met": sum(g["met"] for g in report["goals"]), "goals": len(report["goals"])}

@@ -8,7 +8,7 @@ import pytest
 
 from dsops.core.errors import UsageError
 from dsops.core.schema import validate
-from dsops.deploy.flights import FlightsConfig, evaluate_flights, flight_frames, plot_flights
+from dsops.deploy.flights import FLIGHTS, FlightsConfig, evaluate_flights, flight_frames, plot_flights
 from dsops.inference import Backend
 from dsops.deploy.simulate import with_second_boxes
 from dsops.inference import Detections
@@ -23,8 +23,8 @@ class FlightOracle(Backend):
 
     def __init__(self, cfg: FlightsConfig, drop=0.1, second=0.3, seed=0):
         self.names, self.imgsz = NAMES, (320, 320)
-        self.truth = [[o.box.xyxy for o in objs] for name in ("axial", "crossing")
-                      for _, objs in flight_frames(cfg, name, draw=False)]
+        self.truth = [[o.box.xyxy for o in objs] for seed in cfg.seeds for name in FLIGHTS
+                      for _, objs in flight_frames(cfg, name, seed, draw=False)]
         self.rng, self.drop, self.second, self.i = np.random.default_rng(seed), drop, second, 0
 
     def detect(self, rgb, conf=0.25, iou=0.7, max_det=300):
@@ -45,7 +45,7 @@ class FlightOracle(Backend):
 
 
 def test_flights_scored_against_truth(tmp_path):
-    cfg = FlightsConfig(axial_m=(4.0, 24.0), axial_frames=45, crossing_frames=60)
+    cfg = FlightsConfig(axial_m=(4.0, 24.0), axial_frames=45, crossing_frames=60, seeds=(0,))
     rep = evaluate_flights(FlightOracle(cfg), cfg, model="oracle")
     validate(rep, "deploy-eval")
     axial, cross = rep["flights"]
@@ -69,6 +69,29 @@ def test_flights_scored_against_truth(tmp_path):
     assert (tmp_path / "flights.png").stat().st_size > 10_000
 
 
+def test_each_seed_flies_both_flights_and_the_goals_pool_them(tmp_path):
+    """seeds: one pair of flights per seed, each of its own conditions; overall and per kind pooled over them."""
+    cfg = FlightsConfig(axial_m=(6.0, 20.0), axial_frames=20, crossing_frames=30, seeds=(0, 3))
+    rep = evaluate_flights(FlightOracle(cfg), cfg, model="oracle")
+    validate(rep, "deploy-eval")
+    assert [(f["name"], f["seed"]) for f in rep["flights"]] == [("axial", 0), ("crossing", 0), ("axial", 3),
+                                                                ("crossing", 3)]
+    # another seed is another scene: the crossing's drones fly on another image row
+    rows = [next(flight_frames(cfg, "crossing", s, draw=False))[1][0].box.xyxy[1] for s in (0, 3)]
+    assert abs(rows[0] - rows[1]) > 1
+    o, cross = rep["overall"], rep["pooled"]["crossing"]
+    assert (o["flights"], cross["flights"], rep["pooled"]["axial"]["flights"]) == (4, 2, 2)
+    assert o["true_objects"] == sum(f["true_objects"] for f in rep["flights"]) == 2 * 20 + 2 * 2 * 30
+    assert o["detection_rate"] == pytest.approx(sum(f["found"] for f in rep["flights"]) / o["true_objects"])
+    assert cross["id_switches"] == sum(f["id_switches"] for f in rep["flights"] if f["name"] == "crossing")
+    assert o["range"]["n"] == sum(f["range"]["n"] for f in rep["flights"])
+    assert {g["metric"]: g["value"] for g in rep["goals"]}["id_switches"] == cross["id_switches"]
+    plot_flights(rep, tmp_path / "flights.png")
+    for bad in ((), (1, 1)):
+        with pytest.raises(UsageError, match="seeds"):
+            FlightsConfig(seeds=bad)
+
+
 def test_refinement_settings_reach_the_detect_loop(monkeypatch):
     """refine / refine_fill / refine_max_zoom of the flights are the detect loop's RefineConfig, every frame, with
     the tracker's predictions to search."""
@@ -83,12 +106,13 @@ def test_refinement_settings_reach_the_detect_loop(monkeypatch):
 
     monkeypatch.setattr(detect, "refine", spy)
     cfg = FlightsConfig(axial_m=(6.0, 20.0), axial_frames=12, refine=True, refine_fill=0.15, refine_max_zoom=1.5)
-    run_flight(FlightOracle(cfg, drop=0.0, second=0.0), cfg, "axial")
+    run_flight(FlightOracle(cfg, drop=0.0, second=0.0), cfg, "axial", 0)
     assert len(seen) == 12
     assert {(c.enabled, c.fill, c.max_zoom) for c, _ in seen} == {(True, 0.15, 1.5)}
     assert [n for _, n in seen][:4] == [0, 0, 0, 1]     # the track is confirmed after 3 frames (n_init)
     seen.clear()
-    run_flight(FlightOracle(cfg, drop=0.0, second=0.0), FlightsConfig(axial_m=(6.0, 20.0), axial_frames=12), "axial")
+    run_flight(FlightOracle(cfg, drop=0.0, second=0.0), FlightsConfig(axial_m=(6.0, 20.0), axial_frames=12), "axial",
+               0)
     assert seen == []
     with pytest.raises(UsageError, match="fill"):
         FlightsConfig(refine=True, refine_fill=0.01)
@@ -116,5 +140,8 @@ def test_deploy_eval_stage_with_an_exported_model(tmp_path):
     rep = json.loads(outputs["report"].read_text())
     validate(rep, "deploy-eval")
     assert rep["model"] == summary["model"] == "model-int8.onnx" and rep["backend"] == "onnx"
-    assert [f["frames"] for f in rep["flights"]] == [6, 6] and summary["goals"] == len(GOALS)
+    # the default: both flights for each of three seeds
+    assert [(f["name"], f["seed"], f["frames"]) for f in rep["flights"]] == [
+        (name, seed, 6) for seed in (0, 1, 2) for name in ("axial", "crossing")]
+    assert summary["flights"] == 6 and summary["goals"] == len(GOALS)
     assert outputs["plot"].is_file()

@@ -35,7 +35,7 @@ def small_quickstart(tmp_path, rknn_python):
                                  close_mosaic=0, warmup_epochs=1, val_interval=1000, workers=0, plots=False)
     st["export"]["params"].update(imgsz=160, rknn={"python": str(rknn_python)})
     assert st["export"]["params"]["max_map50_drop"] == 1.0  # the quickstart's real gate, not a relaxed one
-    st["deploy_eval"]["params"].update(axial_frames=20, crossing_frames=20)
+    st["deploy_eval"]["params"].update(axial_frames=20, crossing_frames=20, seeds=[0])
     path = tmp_path / "pipelines" / "quickstart.yaml"
     path.parent.mkdir()
     path.write_text(yaml.safe_dump(doc, sort_keys=False))
