@@ -85,7 +85,9 @@ def test_each_seed_flies_both_flights_and_the_goals_pool_them(tmp_path):
     assert o["detection_rate"] == pytest.approx(sum(f["found"] for f in rep["flights"]) / o["true_objects"])
     assert cross["id_switches"] == sum(f["id_switches"] for f in rep["flights"] if f["name"] == "crossing")
     assert o["range"]["n"] == sum(f["range"]["n"] for f in rep["flights"])
-    assert {g["metric"]: g["value"] for g in rep["goals"]}["id_switches"] == cross["id_switches"]
+    goal = {g["metric"]: g["value"] for g in rep["goals"]}
+    assert goal["id_switches"] == cross["id_switches"] and goal["detection_rate"] == o["detection_rate"]
+    assert goal["range_mean_rel_error"] == o["range"]["mean_rel_error"]
     plot_flights(rep, tmp_path / "flights.png")
     for bad in ((), (1, 1)):
         with pytest.raises(UsageError, match="seeds"):
