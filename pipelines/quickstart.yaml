@@ -1,5 +1,5 @@
 # dsops quickstart: synthetic drones -> manifest -> validation -> split -> curate -> train -> evaluate -> INT8 export
-# -> deploy_eval, on 2 CPU cores (15-24 min on an AMD EPYC without AMX; test mAP50 0.87, INT8 within 0.3 points; see the
+# -> deploy_eval, on 2 CPU cores (15-21 min on an AMD EPYC without AMX; test mAP50 0.89, INT8 within 0.4 points; see the
 # README), nothing downloaded.
 #
 #   dsops run pipelines/quickstart.yaml              # outputs, lock file and logs in ./work/quickstart/
@@ -12,9 +12,9 @@ name: quickstart
 stages:
   synth:
     kind: synth
-    description: LabelImg-style VOC + YOLO labels and exact truth for 800 synthetic 640x480 frames
+    description: LabelImg-style VOC + YOLO labels and exact truth for 1120 synthetic 640x480 frames
     params:                    # schemas/synth.schema.json
-      num_images: 800          # 288 train, 32 val, ~480 test: a test split large enough for the INT8 gate
+      num_images: 1120         # 574 train, 64 val, 482 test: a test split large enough for the INT8 gate
       camera: synth-vga        # 640x480, 4 mm lens, 2.9 um pixels
       classes: [drone1, drone2, drone3]
       max_objects: 3
@@ -54,10 +54,9 @@ stages:
     params:                    # schemas/stage-split.schema.json
       seed: 0
       subsets:
-        # train stays at the 288 frames a 2-core CPU trains in minutes; the other frames are rendered for the test
-        # split, so the INT8 gate's bootstrap interval (about +-0.5 mAP50 points at ~480 images) is narrower than
-        # its 1-point limit. val (calibration, in-training validation) is 10 % of what stays for train.
-        custom: {test: 0.6, val: 0.1}
+        # ~480 test frames, so the INT8 gate's bootstrap interval (about +-0.5 mAP50 points) is narrower than its
+        # 1-point limit; val (calibration, in-training validation) is 10 % of what stays for train
+        custom: {test: 0.43, val: 0.1}
     outputs:
       manifest: split/manifest.jsonl
       report: split/report.json
@@ -75,18 +74,20 @@ stages:
 
   train:
     kind: train
-    description: ADG-YOLO on the split's train part, validated on val each 10 epochs; bf16 on AMX CPUs, else fp32
+    description: ADG-YOLO on the split's train part, validated on val each 5 epochs; bf16 on AMX CPUs, else fp32
     inputs:
       manifest: split.manifest
     params:                    # schemas/train-config.schema.json (defaults: the paper's recipe)
       model: adg-yolo
       imgsz: 320
-      epochs: 30               # optimizer auto -> AdamW for these 540 steps (README)
+      # 574 frames seen 15 times rather than 288 seen 30 times: the same 540 steps (optimizer auto -> AdamW) in the
+      # same time, and the deployed model no longer takes a cloud for a drone (README, the deploy table)
+      epochs: 15
       batch: 16
       nbs: 16                  # no gradient accumulation: more steps for a short schedule
-      close_mosaic: 5
-      warmup_epochs: 2
-      val_interval: 10
+      close_mosaic: 3
+      warmup_epochs: 1
+      val_interval: 5
       workers: 1
       seed: 0
     outputs:

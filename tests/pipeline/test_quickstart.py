@@ -28,12 +28,15 @@ def data_stages_only(text: str) -> str:
 @pytest.fixture
 def quickstart(tmp_path):
     text = QUICKSTART.read_text()
-    assert "num_images: 800" in text
     path = tmp_path / "pipelines" / "quickstart.yaml"
     path.parent.mkdir()
     # the real file, with fewer and smaller images so the test takes seconds
-    path.write_text(data_stages_only(text).replace("num_images: 800", "num_images: 6\n      image_size: [160, 120]")
-                        .replace("width_px: [12, 150]", "width_px: [8, 40]"))
+    shrunk = data_stages_only(text)
+    for old, new in (("num_images: 1120", "num_images: 6\n      image_size: [160, 120]"),
+                     ("width_px: [20, 150]", "width_px: [8, 40]")):
+        assert old in shrunk, f"the quickstart no longer says {old!r}: update this test"
+        shrunk = shrunk.replace(old, new)
+    path.write_text(shrunk)
     return path
 
 
@@ -75,7 +78,7 @@ def test_quickstart_runs_then_skips_then_reruns_only_what_an_edit_touches(quicks
     code, doc = dsops_run(quickstart, capsys)
     assert statuses(doc) == only({"validate"}, "ran", "skipped")
 
-    edit(quickstart, "custom: {test: 0.6, val: 0.1}", "custom: {test: 0.5, val: 0.1}")
+    edit(quickstart, "custom: {test: 0.43, val: 0.1}", "custom: {test: 0.2, val: 0.1}")
     code, doc = dsops_run(quickstart, capsys)
     assert statuses(doc) == only({"split", "curate"}, "ran", "skipped")
     assert doc["stages"][4]["reasons"] == ["input manifest changed", "input split_report changed"]
