@@ -75,11 +75,23 @@ def _ground_texture(rng: np.random.Generator, h: int, w: int) -> np.ndarray:
 def background(rng: np.random.Generator, h: int, w: int, kind: str) -> np.ndarray:
     """A (h, w, 3) float32 background of ``kind``. It is synthesised at half resolution and upsampled once:
     detail finer than 2 px is lost (sensor noise and blur hide that), the cost drops about 4x."""
-    full = _background(rng, (h + 1) // 2, (w + 1) // 2, kind)
-    return cv2.resize(full, (w, h), interpolation=cv2.INTER_LINEAR)
+    return background_and_skyline(rng, h, w, kind)[0]
 
 
-def _background(rng: np.random.Generator, h: int, w: int, kind: str) -> np.ndarray:
+def background_and_skyline(rng: np.random.Generator, h: int, w: int,
+                           kind: str) -> tuple[np.ndarray, np.ndarray | None]:
+    """``background`` and, for a horizon, the row of the sky's lower edge in each column ((w,) float32; None for
+    the other kinds). The same draws from ``rng`` as ``background``."""
+    hh, hw = (h + 1) // 2, (w + 1) // 2
+    half, skyline = _background(rng, hh, hw, kind)
+    if skyline is not None:
+        # the edge is half-way up the 1 px ramp (+0.5); the upsampling's pixel centres: row (y + 0.5) * 2 - 0.5
+        skyline = cv2.resize((skyline[None, :] + 1.0) * (h / hh) - 0.5, (w, 1), interpolation=cv2.INTER_LINEAR)[0]
+    return cv2.resize(half, (w, h), interpolation=cv2.INTER_LINEAR), skyline
+
+
+def _background(rng: np.random.Generator, h: int, w: int, kind: str) -> tuple[np.ndarray, np.ndarray | None]:
+    skyline = None
     if kind == "sky":
         img = _sky(rng, h, w).copy()
     elif kind == "clouds":
@@ -94,10 +106,11 @@ def _background(rng: np.random.Generator, h: int, w: int, kind: str) -> np.ndarr
         # horizon line with a jagged tree/building line (1-D fractal profile)
         y0 = rng.uniform(0.45, 0.95) * h
         prof = fractal_noise(rng, 1, w, base=4, octaves=5)[0] * rng.uniform(0.02, 0.12) * h
+        skyline = (y0 - prof).astype(np.float32)
         yy = np.arange(h, dtype=np.float32)[:, None]
-        m = np.clip(yy - (y0 - prof[None, :]), 0, 1)[..., None]  # 1 px soft edge
+        m = np.clip(yy - skyline[None, :], 0, 1)[..., None]  # 1 px soft edge
         treeline = ground * rng.uniform(0.5, 0.8)
-        band = np.clip((yy - (y0 - prof[None, :])) / max(2.0, 0.03 * h), 0, 1)[..., None]
+        band = np.clip((yy - skyline[None, :]) / max(2.0, 0.03 * h), 0, 1)[..., None]
         img = sky * (1 - m) + (treeline * (1 - band) + ground * band) * m
     else:
         raise ValueError(f"unknown background kind {kind!r}; known: {', '.join(KINDS)}")
@@ -107,4 +120,4 @@ def _background(rng: np.random.Generator, h: int, w: int, kind: str) -> np.ndarr
     # (values above 1 saturate when the frame is quantised to uint8)
     img = np.ascontiguousarray(img, dtype=np.float32)
     img *= (gain * cast).astype(np.float32)
-    return img
+    return img, skyline

@@ -73,6 +73,9 @@ class SynthConfig:
     # share of the 2nd..nth drones of an image placed overlapping one already placed (partly hiding it or hidden),
     # as crossing drones are; 0: no boxes overlap (IoU <= 0.05)
     overlap_fraction: float = 0.0
+    # share of the drones of a horizon frame placed across its skyline (the sky's lower edge: treeline, rooftops),
+    # where a box is hardest to delimit; 0: placed anywhere, like every other drone
+    skyline_fraction: float = 0.0
     distance: dict = field(default_factory=dict)  # class -> [min_m, max_m]; default from width_px
     width_px: tuple[float, float] = (12.0, 150.0)  # target box widths when a class has no distance range
     pose: str = "random"                        # random: yaw 0-360, roll; fixed: yaw 0, roll 0 (box width = W f/(D s))
@@ -107,6 +110,8 @@ class SynthConfig:
             raise UsageError(f"width_px {self.width_px} must be 0 < min <= max")
         if not 0 <= self.overlap_fraction <= 1:
             raise UsageError(f"overlap_fraction {self.overlap_fraction} must be in [0, 1]")
+        if not 0 <= self.skyline_fraction <= 1:
+            raise UsageError(f"skyline_fraction {self.skyline_fraction} must be in [0, 1]")
 
     # --- serialisation (the same keys as schemas/synth.schema.json) -----------------------------------------
     def to_dict(self) -> dict:
@@ -177,10 +182,12 @@ def _sample_pose(cfg: SynthConfig, rng: np.random.Generator) -> Pose:
 OVERLAP_RANGE = (0.15, 0.6)
 
 
-def _place(cfg: SynthConfig, rng: np.random.Generator, cls: str, placed: list, overlap: bool = False):
+def _place(cfg: SynthConfig, rng: np.random.Generator, cls: str, placed: list, overlap: bool = False,
+           skyline: np.ndarray | None = None):
     """Draw a class instance at a random depth/pose and a position where its whole box fits, not overlapping
     already placed boxes, or, with ``overlap``, overlapping one of them (picked at random) by OVERLAP_RANGE of the
-    smaller box and no other. Returns (model, pose, position, projection) or None after 20 tries."""
+    smaller box and no other; with ``skyline`` (the sky's lower edge per column), its box centre within a quarter
+    of its height of that edge. Returns (model, pose, position, projection) or None after 20 tries."""
     cam = cfg.camera
     model = model_for(cls, rng)
     lo, hi = cfg.distance_range(cls, model.width_m)
@@ -197,7 +204,11 @@ def _place(cfg: SynthConfig, rng: np.random.Generator, cls: str, placed: list, o
             continue
         if target < 0:
             du = rng.uniform(1 - x1, cam.width - 1 - x2)
-            dv = rng.uniform(1 - y1, cam.height - 1 - y2)
+            if skyline is None:
+                dv = rng.uniform(1 - y1, cam.height - 1 - y2)
+            else:
+                edge = float(skyline[int(np.clip((x1 + x2) / 2 + du, 0, len(skyline) - 1))])
+                dv = edge + rng.uniform(-0.25, 0.25) * bh - (y1 + y2) / 2
         else:  # centre offset from the target's centre: a fraction of the half-sums of the two boxes' sides
             tx1, ty1, tx2, ty2 = placed[target]
             sx, sy = rng.choice([-1.0, 1.0], 2)
@@ -231,14 +242,16 @@ def render_image(cfg: SynthConfig, index: int) -> tuple[np.ndarray, list[SynthOb
     rng = np.random.default_rng([cfg.seed, 0, index])
     cam = cfg.camera
     kind = cfg.backgrounds[int(rng.integers(len(cfg.backgrounds)))]
-    img = bgmod.background(rng, cam.height, cam.width, kind)
+    img, skyline = bgmod.background_and_skyline(rng, cam.height, cam.width, kind)
     n = 0 if rng.random() < cfg.background_fraction else int(rng.integers(1, cfg.max_objects + 1))
     placed, drawn = [], []
     for _ in range(n):
         cls = cfg.classes[int(rng.integers(len(cfg.classes)))]
         # drawn only when asked for, so that overlap_fraction 0 renders what it rendered before the option existed
         overlap = bool(placed) and cfg.overlap_fraction > 0 and rng.random() < cfg.overlap_fraction
-        got = _place(cfg, rng, cls, placed, overlap)
+        on_skyline = (not overlap and skyline is not None and cfg.skyline_fraction > 0
+                      and rng.random() < cfg.skyline_fraction)   # drawn only when asked for, likewise
+        got = _place(cfg, rng, cls, placed, overlap, skyline if on_skyline else None)
         if got is None:
             continue
         placed.append(got[3].box)

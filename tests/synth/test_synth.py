@@ -105,6 +105,45 @@ def test_overlap_fraction_places_pairs_that_partly_hide_each_other():
         SynthConfig(overlap_fraction=1.5)
 
 
+def test_skyline_is_where_a_horizon_changes_from_sky_to_ground():
+    from dsops.synth.background import background_and_skyline
+
+    for seed in range(5):
+        img, skyline = background_and_skyline(np.random.default_rng(seed), 240, 320, "horizon")
+        assert skyline.shape == (320,)
+        # the sky's lower edge is the strongest vertical step of a column: on the skyline, not a pixel off it
+        step = np.abs(np.diff(img.mean(axis=2), axis=0))
+        off = step.argmax(axis=0) + 0.5 - skyline
+        assert abs(np.median(off)) <= 0.5 and np.mean(np.abs(off) <= 3) > 0.8, (seed, np.percentile(off, [5, 50, 95]))
+        assert background_and_skyline(np.random.default_rng(seed), 240, 320, "sky")[1] is None
+
+
+def test_skyline_fraction_puts_drones_of_horizon_frames_across_the_skyline():
+    from dsops.synth.background import background_and_skyline
+
+    plain = SynthConfig(seed=5, backgrounds=("horizon",), background_fraction=0.0, max_objects=2)
+    across = replace(plain, skyline_fraction=1.0)
+
+    def offsets(cfg):
+        """Each drone's box centre row minus the skyline's row under it, in box heights."""
+        out = []
+        for i in range(30):
+            rng = np.random.default_rng([cfg.seed, 0, i])
+            rng.integers(1)   # render_image's draw of the background kind, then the same background draws
+            _, skyline = background_and_skyline(rng, CAM.height, CAM.width, "horizon")
+            for o in render_image(cfg, i)[1]:
+                b = o.box
+                out.append(((b.y1 + b.y2) / 2 - skyline[int((b.x1 + b.x2) / 2)]) / (b.y2 - b.y1))
+        return np.array(out)
+
+    assert np.all(np.abs(offsets(across)) <= 0.25 + 1e-6)
+    assert np.mean(np.abs(offsets(plain)) > 1) > 0.5   # placed anywhere, most drones are off the skyline
+    a, _, _ = render_image(plain, 3)
+    assert np.array_equal(a, render_image(replace(plain, overlap_fraction=0.0), 3)[0])
+    with pytest.raises(UsageError, match="skyline_fraction"):
+        SynthConfig(skyline_fraction=-0.1)
+
+
 def test_workers_do_not_change_bytes(tmp_path):
     cfg = SynthConfig(num_images=6, camera=CAM.with_size(160, 120), seed=3)
     render_dataset(tmp_path / "a", cfg, workers=1, progress=False)
