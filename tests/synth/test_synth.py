@@ -138,8 +138,10 @@ def test_skyline_fraction_puts_drones_of_horizon_frames_across_the_skyline():
 
     assert np.all(np.abs(offsets(across)) <= 0.25 + 1e-6)
     assert np.mean(np.abs(offsets(plain)) > 1) > 0.5   # placed anywhere, most drones are off the skyline
-    a, _, _ = render_image(plain, 3)
-    assert np.array_equal(a, render_image(replace(plain, overlap_fraction=0.0), 3)[0])
+    # the option draws from the generator only in horizon frames: the others render as they did without it
+    skies = replace(plain, backgrounds=("sky", "clouds"))
+    for i in range(3):
+        assert np.array_equal(render_image(skies, i)[0], render_image(replace(skies, skyline_fraction=1.0), i)[0])
     with pytest.raises(UsageError, match="skyline_fraction"):
         SynthConfig(skyline_fraction=-0.1)
 
