@@ -27,7 +27,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from dsops.deploy.ekf import EKFConfig  # noqa: E402
-from dsops.deploy.metrics import id_switches, match_truth, series_error  # noqa: E402
+from dsops.deploy.metrics import TrackMatch, match_truth, series_error  # noqa: E402
 from dsops.deploy.simulate import (crossing_pass, flight_boxes, noisy, smooth_path, weaving_lanes,  # noqa: E402
                                    with_second_boxes)
 from dsops.deploy.tracker import Tracker, TrackerConfig  # noqa: E402
@@ -56,14 +56,12 @@ def crossing(seed: int, cfg: TrackerConfig, frames: int = 240):
     rng = np.random.default_rng(seed)
     truths = weaving_lanes(rng, frames, FPS)
     dets = [noisy(rng, tb, pos_frac=0.04, size_frac=0.04, drop=0.05) for tb in truths]
-    tr = Tracker(cfg)
-    assign = []
+    tr, m = Tracker(cfg), TrackMatch()
     for f in range(frames):
         boxes = [d[f] for d in dets if d[f] is not None]
         outs = tr.update(f / FPS, boxes, [0] * len(boxes))
-        pairs = match_truth(np.array([tb[f] for tb in truths]), np.array([o.xyxy for o in outs]).reshape(-1, 4))
-        assign.append({g: outs[e].id for g, e in pairs})
-    return id_switches(assign), len({i for a in assign for i in a.values()})
+        m.update([tb[f] for tb in truths], [o.xyxy for o in outs], [o.id for o in outs])
+    return m.id_switches, m.tracks
 
 
 def flight(truths: np.ndarray, seed: int, drop: float, second: float, coast: bool) -> dict:
@@ -71,9 +69,9 @@ def flight(truths: np.ndarray, seed: int, drop: float, second: float, coast: boo
     rng = np.random.default_rng(seed)
     dets = [with_second_boxes(rng, noisy(rng, truths[:, k], pos_frac=0.05, size_frac=0.05, drop=drop), p=second)
             for k in range(truths.shape[1])]
-    tr = Tracker(TrackerConfig())
+    tr, m = Tracker(TrackerConfig()), TrackMatch()
     shown = measured = coasting = hidden = found = 0
-    ids, assign = set(), []
+    ids = set()
     for f in range(len(truths)):
         boxes = np.concatenate([d[f] for d in dets])
         outs = tr.update(f / FPS, boxes, [0] * len(boxes))
@@ -83,13 +81,11 @@ def flight(truths: np.ndarray, seed: int, drop: float, second: float, coast: boo
         hidden += sum(o.hidden_by is not None for o in outs)
         measured += sum(o.matched for o in outs)
         ids |= {o.id for o in outs}
-        pairs = match_truth(truths[f], np.array([o.xyxy for o in outs]).reshape(-1, 4))
-        found += len(pairs)
-        assign.append({g: outs[e].id for g, e in pairs})
+        found += len(m.update(truths[f], [o.xyxy for o in outs], [o.id for o in outs]))
     n = truths.shape[0] * truths.shape[1]
     return {"reported": shown, "measured": measured, "coasting": coasting, "hidden": hidden, "tracks": len(ids),
             "found": found / n,
-            "extra": (shown - found) / n, "idsw": id_switches(assign)}
+            "extra": (shown - found) / n, "idsw": m.id_switches}
 
 
 def rendered(backend, clips: int, cfg: TrackerConfig):

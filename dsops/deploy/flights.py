@@ -10,7 +10,8 @@ measured box) and is scored per frame against the rendered truth:
 
   detection rate   true drones matched by a reported object (IoU >= ``iou_match``, one to one) / true drones
   extra per true   reported objects matched to no true drone / true drones
-  id switches      CLEAR-MOT IDSW of the track ids matched to each true drone (dsops/deploy/metrics.py)
+  id switches      CLEAR-MOT IDSW of the track ids matched to each true drone (dsops/deploy/metrics.py: a drone
+                   keeps its track while that track's box overlaps it by ``iou_match``)
   range error      |D - D_true| / D_true of the matched objects with a distance: mean and P95 per distance band
                    (``bands_m`` edges, by the true distance) and over all
   FPS              1000 / mean per-frame latency (detect + track + range; rendering excluded)
@@ -25,7 +26,7 @@ import numpy as np
 
 from dsops.core.errors import UsageError
 from dsops.deploy.detect import DetectConfig, Frame, detect_stream
-from dsops.deploy.metrics import id_switches, match_truth, range_error_stats
+from dsops.deploy.metrics import TrackMatch, range_error_stats
 from dsops.deploy.refine import RefineKeys
 from dsops.inference import Backend
 from dsops.deploy.tracker import TrackerConfig
@@ -33,7 +34,9 @@ from dsops.optics.camera import get_camera
 from dsops.synth.dataset import SequenceConfig, SynthConfig, render_clip, render_crossing
 
 REPORT_KIND = "dsops.deploy-eval"
-REPORT_SCHEMA_VERSION = 2                  # 2: flights of several seeds (``seeds``), ``pooled`` per flight kind
+# 2: flights of several seeds (``seeds``), ``pooled`` per flight kind; 3: CLEAR-MOT's carried-over matches (an
+# ID switch is no longer counted where two overlapping boxes were paired crosswise for a frame)
+REPORT_SCHEMA_VERSION = 3
 FLIGHTS = ("axial", "crossing")
 # (metric, flight or "all", comparison, target)
 GOALS = (("detection_rate", "all", ">=", 0.95), ("extra_per_true", "all", "<=", 0.05),
@@ -85,7 +88,7 @@ class _Score:
     coasting: int = 0
     hidden: int = 0
     latency_ms: list = field(default_factory=list)
-    assign: list = field(default_factory=list)          # per frame {drone: track id}
+    match: TrackMatch = field(default_factory=TrackMatch)   # drones to tracks per frame (CLEAR-MOT)
     errors: list = field(default_factory=list)          # (true distance, relative error)
     series: list = field(default_factory=list)          # per drone {"true_m", "measured_m", "track_id"}
 
@@ -122,19 +125,19 @@ def run_flight(backend: Backend, cfg: FlightsConfig, name: str, seed: int) -> di
     dcfg = DetectConfig(conf=cfg.conf, camera=cam, refine=cfg.refine_config(),
                         tracker=replace(TrackerConfig(), ekf=replace(TrackerConfig().ekf,
                                                                       size_velocity=cfg.size_velocity)))
-    s = _Score(drones, series=[{"true_m": [], "measured_m": [], "track_id": []} for _ in range(drones)])
+    s = _Score(drones, match=TrackMatch(cfg.iou_match),
+               series=[{"true_m": [], "measured_m": [], "track_id": []} for _ in range(drones)])
     for rec in detect_stream(frames(), backend, dcfg):
         objs = truth[rec.frame]
         tb = np.array([o.box.xyxy for o in objs]).reshape(-1, 4)
         shown = list(rec.objects)
-        pairs = dict(match_truth(tb, np.array([o.xyxy for o in shown]).reshape(-1, 4), cfg.iou_match))
+        pairs = dict(s.match.update(tb, [o.xyxy for o in shown], [o.track_id for o in shown]))
         s.true += len(objs)
         s.found += len(pairs)
         s.reported += len(shown)
         s.coasting += rec.coasting
         s.hidden += sum(o.hidden_by is not None for o in shown)
         s.latency_ms.append(rec.latency_ms)
-        s.assign.append({g: shown[e].track_id for g, e in pairs.items()})
         for g, o in enumerate(objs):
             e = pairs.get(g)
             d = shown[e].distance_m if e is not None else None
@@ -157,7 +160,7 @@ def _summary(cfg: FlightsConfig, name: str, seed: int, s: _Score, truth: list) -
             "true_objects": s.true, "found": s.found, "detection_rate": s.found / max(s.true, 1),
             "reported": s.reported, "extra_objects": s.reported - s.found,
             "extra_per_true": (s.reported - s.found) / max(s.true, 1), "coasting": s.coasting, "hidden": s.hidden,
-            "tracks": len({i for a in s.assign for i in a.values()}), "id_switches": id_switches(s.assign),
+            "tracks": s.match.tracks, "id_switches": s.match.id_switches,
             "range": range_error_stats(s.errors, cfg.bands_m), "latency_ms_mean": lat,
             "fps": 1000.0 / lat if lat else None, "series": s.series}
 

@@ -1,4 +1,4 @@
-"""Tracking and ranging quality against known truth: RMS position error, frame-to-frame jitter, id switches,
+"""Tracking and ranging quality against known truth: RMS position error, frame-to-frame jitter, id switches (CLEAR-MOT),
 mean relative distance error."""
 from __future__ import annotations
 
@@ -29,6 +29,52 @@ def series_error(est: list, truth: np.ndarray) -> SeriesError:
     steps = [b - a for a, b in zip(err[:-1], err[1:]) if a is not None and b is not None]
     jit = float(np.sqrt(np.mean(np.sum(np.square(steps), 1)))) if steps else float("nan")
     return SeriesError(rms, jit, len(have))
+
+
+class TrackMatch:
+    """Truth objects matched to tracks frame by frame as CLEAR-MOT does (Bernardin & Stiefelhagen 2008, the
+    procedure of py-motmetrics' MOTAccumulator): a truth object keeps the track it was last matched to for as long as
+    that track is reported with a box overlapping it by ``iou_min``; the others are paired by optimal assignment.
+
+    Why the carry-over: where two drones cross, their boxes overlap, and a fresh optimal assignment each frame may
+    pair each drone with the other's track for a frame and then back, counting two switches per drone where the
+    tracker kept both identities. ``assign`` (per frame {truth index: track id}) feeds ``id_switches``."""
+
+    def __init__(self, iou_min: float = 0.3):
+        self.iou_min = iou_min
+        self.assign: list[dict[int, int]] = []
+        self._last: dict[int, int] = {}      # truth index -> the track it was last matched to
+
+    def update(self, truth_xyxy, est_xyxy, track_ids) -> list[tuple[int, int]]:
+        """This frame's (truth index, estimate index) pairs; ``track_ids[j]`` is estimate j's track."""
+        from dsops.core.geometry import box_iou
+
+        t = np.asarray(truth_xyxy, np.float64).reshape(-1, 4)
+        e = np.asarray(est_xyxy, np.float64).reshape(-1, 4)
+        pairs: list[tuple[int, int]] = []
+        if len(t) and len(e):
+            iou = box_iou(t, e)
+            at = {tid: j for j, tid in enumerate(track_ids)}
+            for g in range(len(t)):
+                j = at.get(self._last.get(g))
+                if j is not None and iou[g, j] >= self.iou_min and all(j != k for _, k in pairs):
+                    pairs.append((g, j))
+            rest_t = [g for g in range(len(t)) if all(g != h for h, _ in pairs)]
+            rest_e = [j for j in range(len(e)) if all(j != k for _, k in pairs)]
+            pairs += [(rest_t[a], rest_e[b]) for a, b in match_truth(t[rest_t], e[rest_e], self.iou_min)]
+        frame = {g: track_ids[j] for g, j in sorted(pairs)}
+        self._last.update(frame)
+        self.assign.append(frame)
+        return sorted(pairs)
+
+    @property
+    def id_switches(self) -> int:
+        return id_switches(self.assign)
+
+    @property
+    def tracks(self) -> int:
+        """Distinct tracks ever matched to a truth object."""
+        return len({i for a in self.assign for i in a.values()})
 
 
 def id_switches(assignments: list[dict[int, int | None]]) -> int:

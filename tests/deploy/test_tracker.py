@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dsops.deploy.metrics import id_switches, match_truth, series_error
+from dsops.deploy.metrics import TrackMatch, centre, id_switches, match_truth, series_error
 from dsops.deploy.simulate import (crossing_pass, flight_boxes, noisy, smooth_path, weaving_lanes,
                                    with_second_boxes)
 from dsops.deploy.ekf import BoxEKF, EKFConfig, xyxy_to_z
 from dsops.deploy.tracker import Tracker, TrackerConfig
-from dsops.core.geometry import box_overlap
+from dsops.core.geometry import box_iou, box_overlap
 
 FPS = 30.0
 
@@ -84,46 +84,69 @@ def test_crossing_targets_keep_their_ids(match):
     rng = np.random.default_rng(4)
     truths = _crossing(rng)
     dets = [noisy(rng, t, pos_frac=0.03, size_frac=0.03, drop=0.05) for t in truths]
-    tr = Tracker(TrackerConfig(match=match))
-    assign = []
+    tr, m = Tracker(TrackerConfig(match=match)), TrackMatch()
     for f in range(len(truths[0])):
         boxes = [d[f] for d in dets if d[f] is not None]
         outs = tr.update(f / FPS, boxes, [0] * len(boxes))
-        tb = np.array([t[f] for t in truths])
-        pairs = match_truth(tb, np.array([o.xyxy for o in outs]).reshape(-1, 4))
-        assign.append({g: outs[e].id for g, e in pairs})
+        m.update([t[f] for t in truths], [o.xyxy for o in outs], [o.id for o in outs])
     # both matchers carry each target through the crossing on its own id (measured: 0 switches, 2 ids, 98.7 % of
     # target-frames matched, on seeds 4-9); the coverage keeps "no switches" from passing on tracks that never form
-    assert sum(len(a) for a in assign) >= 0.95 * 2 * len(assign)
-    assert id_switches(assign) == 0
-    assert len({i for a in assign for i in a.values()}) == 2
+    assert sum(len(a) for a in m.assign) >= 0.95 * 2 * len(m.assign)
+    assert (m.id_switches, m.tracks) == (0, 2)
 
 
 def test_overlapping_drones_own_boxes_keep_their_centres_weight():
     # where each drone keeps its own box (near its predicted width) while overlapping another, the box's centre
-    # counts fully; weighting it down as for a merged box let the tracks drift onto each other (measured on these
-    # 10 runs, 2026-12-17: 4 ID switches with occluded_size_change 0, 0 with the default)
-    def switches(cfg):
-        total = 0
+    # counts fully; weighting it down as for a merged box lets the tracks lag behind their drones there (measured on
+    # these 10 runs, 2026-12-18: in the frames where the drones overlap the centre is off by 2.7 % of the box width
+    # on average with the default, 3.0 % with occluded_size_change 0, P95 5.2 against 6.1 %; no ID switch either way)
+    def overlap_centre_error(cfg):
+        err, switches = [], 0
         for seed in range(10):
             rng = np.random.default_rng(seed)   # benchmarks/tracking.py's crossing: own boxes, 4 % noise, 5 % missed
             truths = weaving_lanes(rng)
             dets = [noisy(rng, tb, pos_frac=0.04, size_frac=0.04, drop=0.05) for tb in truths]
             frames = [[d[f] for d in dets if d[f] is not None] for f in range(len(truths[0]))]
-            tr, assign = Tracker(cfg), []
+            tr, m = Tracker(cfg), TrackMatch()
             for f, boxes in enumerate(frames):
                 outs = tr.update(f / FPS, boxes, [0] * len(boxes))
-                pairs = match_truth(np.array([tb[f] for tb in truths]), np.array([o.xyxy for o in outs]).reshape(-1, 4))
-                assign.append({g: outs[e].id for g, e in pairs})
-            total += id_switches(assign)
-        return total
+                tb = np.array([t[f] for t in truths])
+                others = box_iou(tb, tb) - np.eye(len(tb))
+                for g, e in m.update(tb, [o.xyxy for o in outs], [o.id for o in outs]):
+                    if others[g].max() > 0:
+                        d = centre(outs[e].xyxy)[0] - centre(tb[g])[0]
+                        err.append(np.hypot(*d) / (tb[g][2] - tb[g][0]))
+            switches += m.id_switches
+        return float(np.mean(err)), switches
 
-    assert switches(TrackerConfig()) == 0
-    assert switches(TrackerConfig(occluded_size_change=0.0)) > 0
+    default, weighted_down = overlap_centre_error(TrackerConfig()), overlap_centre_error(
+        TrackerConfig(occluded_size_change=0.0))
+    assert default[1] == weighted_down[1] == 0
+    assert default[0] < 0.95 * weighted_down[0]
 
 
 def test_id_switch_counter():
     assert id_switches([{0: 1, 1: 2}, {0: 1, 1: None}, {0: 2, 1: 2}, {0: 2}]) == 1
+
+
+def test_track_match_keeps_a_drone_on_its_track_while_the_boxes_overlap():
+    # two drones meet: in frame 1 each track's box sits nearer the other drone, yet still overlaps its own (IoU 0.67)
+    a0, b0 = [0, 0, 10, 10], [20, 0, 30, 10]
+    a1, b1 = [4, 0, 14, 10], [6, 0, 16, 10]
+    truth = [[a0, b0], [a1, b1], [a0, b0]]
+    kept = [[a0, b0], [b1, a1], [a0, b0]]       # estimates of tracks 1, 2: both tracks keep their drones
+    swapped = [[a0, b0], [b1, a1], [b0, a0]]    # ... and in frame 2 the tracks have traded drones
+    fresh = [{g: (1, 2)[j] for g, j in match_truth(np.array(t), np.array(e))} for t, e in zip(truth, kept)]
+    assert id_switches(fresh) == 4              # a fresh optimal pairing per frame pairs them crosswise in frame 1
+
+    def switches(est):
+        m = TrackMatch()
+        for t, e in zip(truth, est):
+            assert len(m.update(t, e, [1, 2])) == 2
+        return m.id_switches, m.tracks
+
+    assert switches(kept) == (0, 2)
+    assert switches(swapped) == (2, 2)          # a real trade still counts, once per drone
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
@@ -178,15 +201,14 @@ def test_rendered_crossing_pass_keeps_two_ids(seed):
     assert max(box_overlap(t[:1], t[1:])[0, 0] for t in truths) == pytest.approx(1.0)
     rng = np.random.default_rng(seed)
     dets = [with_second_boxes(rng, noisy(rng, t, pos_frac=0.04, size_frac=0.04, drop=0.1), p=0.3) for t in (near, far)]
-    tr = Tracker(TrackerConfig())
-    assign = []
+    tr, m = Tracker(TrackerConfig()), TrackMatch()
     for f in range(len(truths)):
         boxes = np.concatenate([dets[0][f], dets[1][f]])
         outs = [o for o in tr.update(f / FPS, boxes, [0] * len(boxes)) if o.matched]
-        pairs = match_truth(truths[f], np.array([o.xyxy for o in outs]).reshape(-1, 4))
-        assign.append({g: outs[e].id for g, e in pairs})
+        m.update(truths[f], [o.xyxy for o in outs], [o.id for o in outs])
         assert len(outs) <= 2, f
-    assert id_switches(assign) == 0
+    assign = m.assign
+    assert m.id_switches == 0
     assert {i for a in assign for i in a.values()} == {1, 2}
     seen = sum(len(boxes) > 0 for d in dets for boxes in d)
     assert sum(len(a) for a in assign) >= 0.95 * seen - 6   # every measured drone found (less n_init frames)
