@@ -10,6 +10,9 @@ import numpy as np
 # zero, which is right, but its cosine is then 0/0-like noise (e.g. a stride-32 score map on images without large
 # objects). Such outputs are reported as silent and left out of the cosine check instead of failing it.
 SILENT_BELOW = 1.0 / 255
+# A level's box output is "unscored" when that level's class scores are silent: no cell of the level scores, so no box
+# of it is ever kept, and its regression (untrained where no object of that size was seen) can round any way without
+# changing a detection. Its cosine is reported and left out of the check, as a silent output's.
 
 
 class CosineAccumulator:
@@ -43,15 +46,24 @@ class CosineAccumulator:
         self.images += 1
 
     def result(self) -> dict[str, dict]:
+        silent = {name: bool(self.ref_max[k] < SILENT_BELOW) for k, name in enumerate(self.names)}
         return {name: {"cosine": round(_cos(self.dot[k], self.n_ref[k], self.n_out[k]), 6),
                        "worst_image": round(float(self.worst[k]), 6),
                        "fp32_max_abs": round(float(self.ref_max[k]), 6),
-                       "silent": bool(self.ref_max[k] < SILENT_BELOW)} for k, name in enumerate(self.names)}
+                       "silent": silent[name],
+                       # the per-level outputs are box_sN, cls_sN, score_sum_sN (dsops/models/export_onnx.py)
+                       "unscored": name.startswith("box_") and silent.get("cls_" + name[4:], False)}
+                for k, name in enumerate(self.names)}
+
+
+def checked(v: dict) -> bool:
+    """Whether an output's cosine is held to the minimum: it carries signal and a detection can depend on it."""
+    return not v["silent"] and not v.get("unscored", False)
 
 
 def min_cosine(per_output: dict[str, dict]) -> float | None:
-    """The worst cosine among outputs that carry signal (None if every output is silent)."""
-    live = [v["cosine"] for v in per_output.values() if not v["silent"]]
+    """The worst cosine among the outputs the check covers (None if it covers none)."""
+    live = [v["cosine"] for v in per_output.values() if checked(v)]
     return min(live) if live else None
 
 

@@ -47,7 +47,8 @@ def model_card(doc: dict) -> str:
         "Per-output cosine similarity against ONNX Runtime FP32 on held-out (non-calibration) images "
         f"({len(ev['cosine_images'])}). A *silent* output stayed below 1/255 in FP32 on every one of them (e.g. a "
         "coarse-stride score map on images without large objects): INT8 rounds it to zero, as it should, and its "
-        "cosine says nothing, so it is left out of the check.",
+        "cosine says nothing, so it is left out of the check. An *unscored* box output belongs to a level whose "
+        "class scores are silent: no box of it is ever kept, so its cosine is shown and left out of the check too.",
         "",
         "| output | " + " | ".join(doc["cosine"]) + " |",
         "|---|" + "---:|" * len(doc["cosine"]),
@@ -57,7 +58,8 @@ def model_card(doc: dict) -> str:
         for n in names:
             lines.append(f"| {n} | " + " | ".join(
                 f"silent (FP32 max {per[n]['fp32_max_abs']:.1e})" if per[n]["silent"]
-                else f"{per[n]['cosine']:.4f} (worst {per[n]['worst_image']:.4f})" for per in doc["cosine"].values())
+                else f"{per[n]['cosine']:.4f} (worst {per[n]['worst_image']:.4f})"
+                + (", unscored" if per[n].get("unscored") else "") for per in doc["cosine"].values())
                 + " |")
     q = doc["quantization"]
     lines += ["", "## Quantization", ""]

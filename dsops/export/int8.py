@@ -24,7 +24,7 @@ from dsops.core.io import atomic_write_json, atomic_write_text, sha256_file, sha
 from dsops.core.manifest import Manifest
 from dsops.core.schema import validate
 from dsops.export import calibration, ort_int8
-from dsops.export.accuracy import (GATE_RULE, CosineAccumulator, Row, format_table, gate, min_cosine,
+from dsops.export.accuracy import (GATE_RULE, CosineAccumulator, Row, checked, format_table, gate, min_cosine,
                                    rows_with_deltas)
 from dsops.export.config import ExportConfig
 from dsops.export.inputs import PreparedImage, prepare
@@ -170,7 +170,7 @@ def export_int8(run_or_weights: Path, manifest_path: Path, out: Path, cfg: Expor
     failures, inconclusive = gate(rows, cfg.max_map50_drop)
     low_cos = [f"{backend}: {name} cosine {v['cosine']:.4f} < {cfg.min_cosine}"
                for backend, per in cosine.items() for name, v in per.items()
-               if not v["silent"] and v["cosine"] < cfg.min_cosine]
+               if checked(v) and v["cosine"] < cfg.min_cosine]
     table = format_table(rows, len(evals), cfg.eval_split)
     doc = _manifest(cfg, weights, run_dir, meta, manifest_path, manifest, calib, evals, held, evalp, rows, cosine,
                     quantization, artefacts, toolkit, failures, inconclusive + low_cos, time.monotonic() - t_start)

@@ -35,6 +35,28 @@ def test_an_output_below_one_uint8_step_is_silent_not_a_failure():
     assert min_cosine(res) == res["live"]["cosine"]
 
 
+def test_the_box_output_of_a_level_whose_scores_are_silent_is_unscored_and_left_out_of_the_check():
+    # an untrained stride-32 level (no object that large in training): its scores stay silent, its box regression
+    # is noise that INT8 rounds anyhow (cosine ~0.5 here), yet no detection comes from it
+    rng = np.random.default_rng(0)
+    names = ["box_s8", "cls_s8", "score_sum_s8", "box_s32", "cls_s32", "score_sum_s32"]
+    box8, box32 = rng.normal(size=(1, 64, 4, 4)), rng.normal(size=(1, 64, 2, 2))
+    cls8, cls32 = rng.uniform(0, 0.9, (1, 3, 4, 4)), np.full((1, 3, 2, 2), 2e-4)
+    ref = [box8, cls8, cls8.sum(1, keepdims=True), box32, cls32, cls32.sum(1, keepdims=True)]
+    out = [box8 + rng.normal(0, 0.02, box8.shape), cls8, ref[2], box32 + rng.normal(0, 1.0, box32.shape),
+           np.zeros_like(cls32), np.zeros_like(ref[5])]
+    acc = CosineAccumulator(names)
+    acc.add(ref, out)
+    res = acc.result()
+    assert [n for n in names if res[n]["unscored"]] == ["box_s32"]
+    assert not res["box_s32"]["silent"] and res["box_s32"]["cosine"] < 0.9     # reported as it is
+    assert res["cls_s32"]["silent"] and not res["box_s8"]["unscored"]
+    from dsops.export.accuracy import min_cosine
+
+    assert min_cosine(res) == min(res[n]["cosine"] for n in ("box_s8", "cls_s8", "score_sum_s8"))
+    assert min_cosine(res) > 0.99
+
+
 def test_gate_fails_only_beyond_the_threshold():
     fp32 = Row("fp32", None, 80.0, 50.0)
     rows = rows_with_deltas(fp32, [Row("ort", None, 79.2, 49.0), Row("rknn", None, 78.5, 48.0)])
