@@ -51,21 +51,22 @@ class TrackMatch:
 
         t = np.asarray(truth_xyxy, np.float64).reshape(-1, 4)
         e = np.asarray(est_xyxy, np.float64).reshape(-1, 4)
-        pairs: list[tuple[int, int]] = []
+        kept: dict[int, int] = {}            # truth index -> estimate index, carried over from earlier frames
         if len(t) and len(e):
             iou = box_iou(t, e)
             at = {tid: j for j, tid in enumerate(track_ids)}
             for g in range(len(t)):
                 j = at.get(self._last.get(g))
-                if j is not None and iou[g, j] >= self.iou_min and all(j != k for _, k in pairs):
-                    pairs.append((g, j))
-            rest_t = [g for g in range(len(t)) if all(g != h for h, _ in pairs)]
-            rest_e = [j for j in range(len(e)) if all(j != k for _, k in pairs)]
-            pairs += [(rest_t[a], rest_e[b]) for a, b in match_truth(t[rest_t], e[rest_e], self.iou_min)]
-        frame = {g: track_ids[j] for g, j in sorted(pairs)}
+                if j is not None and iou[g, j] >= self.iou_min and j not in kept.values():
+                    kept[g] = j
+            rest_t = [g for g in range(len(t)) if g not in kept]
+            rest_e = [j for j in range(len(e)) if j not in kept.values()]
+            kept.update({rest_t[a]: rest_e[b] for a, b in match_truth(t[rest_t], e[rest_e], self.iou_min)})
+        pairs = sorted(kept.items())
+        frame = {g: track_ids[j] for g, j in pairs}
         self._last.update(frame)
         self.assign.append(frame)
-        return sorted(pairs)
+        return pairs
 
     @property
     def id_switches(self) -> int:
