@@ -7,7 +7,10 @@ and calibration draw, with the worst case and the spread. This is the measuremen
 
 Each (model, recipe, seed) is one real `dsops.export.export_int8` (20 validation images, the run's imgsz, its test
 split) with the gate off; the table prints per model the mean, worst and spread (max - min) of ΔmAP50 over the
-seeds (worst: the largest |Δ|). Recipes:
+seeds (worst: the largest |Δ|). `--more-test M.jsonl` adds M's images to every model's test split (frames rendered
+like the model's own, with another synth seed): a narrower interval, the same calibration draw (that comes from the
+validation split alone). `--no-ort` / `--no-rknn` measure one backend; a later run adds the other to the rows.
+Recipes:
   all-int8     every node INT8 (the export recipe until this benchmark)
   head-float   the last conv of each box / class branch and what follows it in float
   silu-float   ORT: each SiLU in float between a float conv output and one rounding (RKNN fuses it anyway)
@@ -24,6 +27,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from dsops.core.io import atomic_write_text
+
 RECIPES = {
     "all-int8": {"ort": {"keep_float": "none", "silu": "int8"}, "rknn": {"keep_float": "none"}},
     "head-float": {"ort": {"keep_float": "head", "silu": "int8"}, "rknn": {"keep_float": "head"}},
@@ -35,12 +40,13 @@ RECIPES = {
 BACKENDS = {"ONNX INT8 (ORT QDQ)": "ort", "RKNN INT8 rk3588 (simulator)": "rknn"}
 
 
-def run_one(run: Path, manifest: Path, recipe: str, seed: int, imgsz: int, rknn: bool, work: Path) -> dict:
+def run_one(run: Path, manifest: Path, recipe: str, seed: int, imgsz: int, backends: set[str], work: Path) -> dict:
     from dsops.export.config import ExportConfig
     from dsops.export.int8 import export_int8
 
     d = {"imgsz": imgsz, "calib": {"count": 20, "seed": seed}, "max_map50_drop": 100.0,
-         "ort": dict(RECIPES[recipe]["ort"]), "rknn": {**RECIPES[recipe]["rknn"], "enabled": rknn}}
+         "ort": {**RECIPES[recipe]["ort"], "enabled": "ort" in backends},
+         "rknn": {**RECIPES[recipe]["rknn"], "enabled": "rknn" in backends}}
     t = time.monotonic()
     rep = export_int8(run, manifest, work, ExportConfig.from_dict(d), log=lambda *_: None)
     rows = {}
@@ -50,6 +56,28 @@ def run_one(run: Path, manifest: Path, recipe: str, seed: int, imgsz: int, rknn:
     fp32 = rep.manifest["results"][0]
     return {"fp32": [fp32["mAP50"], fp32["mAP50_95"]], "backends": rows, "seconds": round(time.monotonic() - t, 1),
             "images": rep.manifest["evaluation"]["images"]}
+
+
+def with_more_test(manifest: Path, more: Path, out: Path) -> Path:
+    """``manifest`` with every image of ``more`` added to its test split; its val and train are unchanged."""
+    from dataclasses import replace
+
+    from dsops.core.manifest import Manifest
+
+    base, extra = Manifest.read(manifest), Manifest.read(more)
+    if extra.classes != base.classes:
+        raise SystemExit(f"--more-test {more}: classes {extra.classes} differ from {manifest}'s {base.classes}")
+    names = {s.name for s in base.sources}
+    rename = {s.name: f"more-test-{s.name}" for s in extra.sources}
+    if names & set(rename.values()):
+        raise SystemExit(f"--more-test {more}: {manifest} already has a source named more-test-*")
+    merged = Manifest(base.name, list(base.classes),
+                      list(base.sources) + [replace(s, name=rename[s.name]) for s in extra.sources],
+                      list(base.samples) + [x.replace(source=rename[x.source], split="test", group=None)
+                                            for x in extra.samples],
+                      {**base.meta, "more_test": {"manifest": str(more), "version": extra.version}})
+    merged.write(out)
+    return out
 
 
 def imgsz_of(run: Path) -> int:
@@ -82,8 +110,14 @@ def main() -> int:
     ap.add_argument("--recipes", nargs="+", default=["all-int8", "default"], choices=list(RECIPES))
     ap.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
     ap.add_argument("--no-rknn", action="store_true", help="ORT only (no toolkit environment needed)")
+    ap.add_argument("--no-ort", action="store_true", help="RKNN only")
+    ap.add_argument("--more-test", type=Path, metavar="M.JSONL",
+                    help="a manifest whose images join every model's test split (calibration is unchanged)")
     ap.add_argument("--out", type=Path, help="JSON with every run (appended to as runs finish)")
     args = ap.parse_args()
+    backends = {"ort", "rknn"} - ({"rknn"} if args.no_rknn else set()) - ({"ort"} if args.no_ort else set())
+    if not backends:
+        ap.error("--no-rknn and --no-ort leave nothing to measure")
     models = []
     for spec in args.model:
         label, _, rest = spec.partition("=")
@@ -92,24 +126,37 @@ def main() -> int:
             ap.error(f"--model {spec!r}: expected LABEL=RUN:MANIFEST")
         models.append((label, Path(run), Path(manifest)))
     results = json.loads(args.out.read_text()) if args.out and args.out.is_file() else []
-    done = {(r["model"], r["recipe"], r["seed"]) for r in results}
+    # a row is keyed by (model, recipe, seed); a later run with another backend adds that backend to the row
+    rows = {(r["model"], r["recipe"], r["seed"]): r for r in results}
     with tempfile.TemporaryDirectory(prefix="dsops-int8-recipes-") as tmp:
         for label, run, manifest in models:
             imgsz = imgsz_of(run)
+            if args.more_test:
+                manifest = with_more_test(manifest, args.more_test, Path(tmp) / f"{label}-manifest.jsonl")
             for recipe in args.recipes:
                 for seed in args.seeds:
-                    if (label, recipe, seed) in done:
+                    row = rows.get((label, recipe, seed))
+                    todo = backends - set(row["backends"]) if row else backends
+                    if not todo:
                         continue
-                    r = run_one(run, manifest, recipe, seed, imgsz, not args.no_rknn,
-                                Path(tmp) / f"{label}-{recipe}-{seed}")
-                    r.update(model=label, recipe=recipe, seed=seed)
-                    results.append(r)
+                    r = run_one(run, manifest, recipe, seed, imgsz, todo, Path(tmp) / f"{label}-{recipe}-{seed}")
+                    if row:
+                        if (row["fp32"], row["images"]) != (r["fp32"], r["images"]):
+                            raise SystemExit(f"{args.out}: {label} {recipe} seed {seed} was measured on another "
+                                             f"test set (FP32 {row['fp32']} on {row['images']} images, now "
+                                             f"{r['fp32']} on {r['images']}): give this run another --out or label")
+                        row["backends"].update(r["backends"])
+                        row["seconds"] = round(row["seconds"] + r["seconds"], 1)
+                    else:
+                        r.update(model=label, recipe=recipe, seed=seed)
+                        results.append(r)
+                        rows[(label, recipe, seed)] = r
                     be = "  ".join(f"{k} {v['d50']:+.2f} [{v['ci'][0]:+.2f}, {v['ci'][1]:+.2f}] / {v['d5095']:+.2f}"
                                    for k, v in r["backends"].items())
                     print(f"{label} {recipe} seed {seed}: FP32 {r['fp32'][0]:.2f} / {r['fp32'][1]:.2f}  {be}  "
                           f"({r['seconds']} s, {r['images']} images)", flush=True)
                     if args.out:
-                        args.out.write_text(json.dumps(results, indent=1))
+                        atomic_write_text(args.out, json.dumps(results, indent=1))
     print()
     print(summary(results))
     return 0
