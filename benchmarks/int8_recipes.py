@@ -16,6 +16,8 @@ Recipes:
   silu-float   ORT: each SiLU in float between a float conv output and one rounding (RKNN fuses it anyway)
   default      what `dsops export int8` does now (head-float + silu-float)
   percentile   all-int8 with percentile calibration on ORT (99.999) and mmse on RKNN
+  default-percentile / default-entropy
+               the default recipe with ORT's percentile / entropy calibration (RKNN: mmse / kl_divergence)
 """
 from __future__ import annotations
 
@@ -36,6 +38,8 @@ RECIPES = {
     "default": {"ort": {}, "rknn": {}},
     "percentile": {"ort": {"keep_float": "none", "silu": "int8", "calibration": "percentile"},
                    "rknn": {"keep_float": "none", "algorithm": "mmse"}},
+    "default-percentile": {"ort": {"calibration": "percentile"}, "rknn": {"algorithm": "mmse"}},
+    "default-entropy": {"ort": {"calibration": "entropy"}, "rknn": {"algorithm": "kl_divergence"}},
 }
 BACKENDS = {"ONNX INT8 (ORT QDQ)": "ort", "RKNN INT8 rk3588 (simulator)": "rknn"}
 
