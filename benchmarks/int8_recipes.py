@@ -29,7 +29,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from dsops.core.io import atomic_write_text
+from dsops.core.io import atomic_write_json
 
 RECIPES = {
     "all-int8": {"ort": {"keep_float": "none", "silu": "int8"}, "rknn": {"keep_float": "none"}},
@@ -160,7 +160,7 @@ def main() -> int:
                     print(f"{label} {recipe} seed {seed}: FP32 {r['fp32'][0]:.2f} / {r['fp32'][1]:.2f}  {be}  "
                           f"({r['seconds']} s, {r['images']} images)", flush=True)
                     if args.out:
-                        atomic_write_text(args.out, json.dumps(results, indent=1))
+                        atomic_write_json(args.out, results, indent=1)
     print()
     print(summary(results))
     return 0

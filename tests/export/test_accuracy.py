@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from dsops.export.accuracy import CosineAccumulator, Row, format_table, gate, rows_with_deltas
+from dsops.export.accuracy import CosineAccumulator, Row, format_table, gate, min_cosine, rows_with_deltas
 from dsops.export.config import ExportConfig
 from dsops.core.errors import UsageError
 
@@ -30,8 +30,6 @@ def test_an_output_below_one_uint8_step_is_silent_not_a_failure():
     res = acc.result()
     assert not res["live"]["silent"] and res["live"]["cosine"] > 0.999
     assert res["quiet"]["silent"] and res["quiet"]["cosine"] == 0.0
-    from dsops.export.accuracy import min_cosine
-
     assert min_cosine(res) == res["live"]["cosine"]
 
 
@@ -51,8 +49,6 @@ def test_the_box_output_of_a_level_whose_scores_are_silent_is_unscored_and_left_
     assert [n for n in names if res[n]["unscored"]] == ["box_s32"]
     assert not res["box_s32"]["silent"] and res["box_s32"]["cosine"] < 0.9     # reported as it is
     assert res["cls_s32"]["silent"] and not res["box_s8"]["unscored"]
-    from dsops.export.accuracy import min_cosine
-
     assert min_cosine(res) == min(res[n]["cosine"] for n in ("box_s8", "cls_s8", "score_sum_s8"))
     assert min_cosine(res) > 0.99
 
