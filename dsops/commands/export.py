@@ -61,7 +61,10 @@ def add_arguments(parser) -> None:
     add_split_arg(g, "--calib-split", help="default val")
     g = q.add_argument_group("ONNX Runtime INT8")
     g.add_argument("--no-ort", action="store_true", help="skip the ONNX Runtime INT8 model")
-    g.add_argument("--ort-calibration", choices=("minmax", "percentile", "entropy"))
+    g.add_argument("--ort-calibration", choices=("minmax", "percentile", "entropy"),
+                   help="minmax (default): each tensor's full range over the calibration images; percentile: "
+                        "clipped at ort.percentile of the export config (default 99.999); entropy: the range of "
+                        "least KL divergence (2048 histogram bins searched down to 128)")
     g.add_argument("--ort-keep-float", choices=("head", "none"),
                    help="head (default): the head's last convolutions stay float; none: quantize every node")
     g.add_argument("--ort-silu", choices=("float", "int8"),

@@ -11,10 +11,14 @@ import tempfile
 from pathlib import Path
 
 from dsops.core.errors import DataError
+from dsops.core.progress import progress_bar
 from dsops.export.config import OrtConfig
+from dsops.export.entropy import kl_threshold
 from dsops.export.graph import head_tail, silu_nodes
 from dsops.export.inputs import PreparedImage
 from dsops.inference import ort_session
+
+ENTROPY_BINS, ENTROPY_QUANTIZED_BINS = 2048, 128
 
 
 class _Reader:
@@ -38,6 +42,34 @@ def calibration_reader(input_name: str, images: list[PreparedImage]):
     from onnxruntime.quantization import CalibrationDataReader
 
     return type("CalibReader", (_Reader, CalibrationDataReader), {})(input_name, images)
+
+
+def entropy_ranges(model: Path, calib: list[PreparedImage], input_name: str, tmp: Path) -> Path:
+    """KL-divergence (entropy) ranges of every tensor of ``model``, as an ORT calibration cache in ``tmp``.
+
+    quantize_static builds its entropy calibrator with 128 histogram bins and 128 quantized bins and passes neither
+    option on, which leaves the KL search a single candidate, the full range: minmax under another name (every
+    scale of the quickstart's model came out equal). So ORT's collector histograms each tensor into 2048 bins here,
+    dsops.export.entropy searches them down to 128 (ORT's own search would take minutes), and the ranges reach
+    quantize_static through its calibration cache (onnxruntime >= 1.27).
+    """
+    from onnxruntime.quantization import (CalibrationMethod, TensorData, TensorsData, create_calibrator,
+                                          save_tensors_data)
+
+    calibrator = create_calibrator(model, augmented_model_path=str(tmp / "entropy-augmented.onnx"),
+                                   calibrate_method=CalibrationMethod.Entropy, providers=["CPUExecutionProvider"],
+                                   extra_options={"num_bins": ENTROPY_BINS,
+                                                  "num_quantized_bins": ENTROPY_QUANTIZED_BINS})
+    calibrator.collect_data(calibration_reader(input_name, calib))
+    ranges = {}
+    histograms = calibrator.collector.histogram_dict
+    for name, (hist, edges, lowest, highest, _) in progress_bar(histograms.items(), total=len(histograms),
+                                                                desc="entropy ranges", unit="tensor"):
+        low, high = kl_threshold(hist, edges, lowest, highest, ENTROPY_QUANTIZED_BINS)
+        ranges[name] = TensorData(lowest=low, highest=high)
+    cache = tmp / "entropy-ranges.json"
+    save_tensors_data(TensorsData(CalibrationMethod.Entropy, ranges), cache)
+    return cache
 
 
 def quantize(fp32: Path, out: Path, calib: list[PreparedImage], cfg: OrtConfig) -> dict:
@@ -68,18 +100,21 @@ def quantize(fp32: Path, out: Path, calib: list[PreparedImage], cfg: OrtConfig) 
             # the convolution's output stays float too: it is the SiLU's input, rounded only after the SiLU
             extra["OpTypesToExcludeOutputQuantization"] = ["Conv"]
         try:
+            ranges = entropy_ranges(prep, calib, input_name, Path(tmp)) if cfg.calibration == "entropy" else None
             quantize_static(str(prep), str(out), calibration_reader(input_name, calib), quant_format=QuantFormat.QDQ,
                             per_channel=True, activation_type=QuantType.QUInt8, weight_type=QuantType.QInt8,
                             calibrate_method=method, extra_options=extra, nodes_to_exclude=kept,
-                            calibration_providers=["CPUExecutionProvider"])
+                            calibration_providers=["CPUExecutionProvider"], calibration_cache_path=ranges)
         except ValueError as e:
             if "Too many bins" not in str(e):
                 raise
             # ORT's histogram collector cannot bin a tensor whose float32 range is too narrow for its 2048 bins
-            raise DataError(f"ONNX Runtime percentile calibration failed: {e} (a tensor of the model is almost "
+            raise DataError(f"ONNX Runtime {cfg.calibration} calibration failed: {e} (a tensor of the model is almost "
                             "constant over the calibration images)", file=str(fp32),
                             fix="use --ort-calibration minmax, or more / more varied calibration images") from e
     return {"format": "QDQ", "per_channel": True, "weights": "QInt8", "activations": "QUInt8",
             "calibration": cfg.calibration, **({"percentile": cfg.percentile} if method_extra else {}),
+            **({"histogram_bins": ENTROPY_BINS, "quantized_bins": ENTROPY_QUANTIZED_BINS}
+               if cfg.calibration == "entropy" else {}),
             "keep_float": cfg.keep_float, "silu": cfg.silu, "float_nodes": len(kept),
             "calibration_images": len(calib), "opset": opset}

@@ -117,3 +117,28 @@ def test_the_default_recipe_rounds_each_silu_once_and_leaves_the_head_tail_float
     # what the next convolution reads, the SiLU's product, is still rounded: the model is INT8 where the NPU is
     silu_outputs = {producer[t].output[0] for t in q_default if t in producer and producer[t].op_type == "Mul"}
     assert len(silu_outputs) > 30
+
+
+def test_entropy_calibration_clips_ranges_that_minmax_keeps_whole(fp32_and_calib):
+    """ORT's quantize_static alone gives entropy 128 bins searched down to 128: one candidate, minmax's range.
+    dsops' entropy searches 2048 bins, so some activation ranges come out narrower and none wider."""
+    import onnx
+    from onnx import numpy_helper
+
+    fp32, calib, tmp = fp32_and_calib
+
+    def activation_scales(path):
+        g = onnx.load(str(path)).graph
+        inits = {i.name: numpy_helper.to_array(i) for i in g.initializer}
+        return {n.input[0]: float(inits[n.input[1]]) for n in g.node
+                if n.op_type == "QuantizeLinear" and n.input[0] not in inits}
+
+    minmax, entropy = tmp / "minmax.onnx", tmp / "entropy.onnx"
+    ort_int8.quantize(fp32, minmax, calib, OrtConfig())
+    settings = ort_int8.quantize(fp32, entropy, calib, OrtConfig(calibration="entropy"))
+    assert settings["calibration"] == "entropy" and settings["histogram_bins"] == 2048
+    a, b = activation_scales(minmax), activation_scales(entropy)
+    assert a.keys() == b.keys() and len(a) > 30
+    narrower = [t for t in a if b[t] < a[t] * 0.95]
+    assert len(narrower) > len(a) // 10
+    assert all(b[t] <= a[t] * (1 + 1e-6) for t in a)
