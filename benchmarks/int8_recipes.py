@@ -18,6 +18,8 @@ Recipes:
   percentile   all-int8 with percentile calibration on ORT (99.999) and mmse on RKNN
   default-percentile / default-entropy
                the default recipe with ORT's percentile / entropy calibration (RKNN: mmse / kl_divergence)
+  default-stratified
+               the default recipe on a stratified calibration draw (classes, box sizes, brightness)
 """
 from __future__ import annotations
 
@@ -40,6 +42,7 @@ RECIPES = {
                    "rknn": {"keep_float": "none", "algorithm": "mmse"}},
     "default-percentile": {"ort": {"calibration": "percentile"}, "rknn": {"algorithm": "mmse"}},
     "default-entropy": {"ort": {"calibration": "entropy"}, "rknn": {"algorithm": "kl_divergence"}},
+    "default-stratified": {"ort": {}, "rknn": {}, "calib": {"strategy": "stratified"}},
 }
 BACKENDS = {"ONNX INT8 (ORT QDQ)": "ort", "RKNN INT8 rk3588 (simulator)": "rknn"}
 
@@ -48,7 +51,8 @@ def run_one(run: Path, manifest: Path, recipe: str, seed: int, imgsz: int, backe
     from dsops.export.config import ExportConfig
     from dsops.export.int8 import export_int8
 
-    d = {"imgsz": imgsz, "calib": {"count": 20, "seed": seed}, "max_map50_drop": 100.0,
+    d = {"imgsz": imgsz, "calib": {"count": 20, "seed": seed, **RECIPES[recipe].get("calib", {})},
+         "max_map50_drop": 100.0,
          "ort": {**RECIPES[recipe]["ort"], "enabled": "ort" in backends},
          "rknn": {**RECIPES[recipe]["rknn"], "enabled": "rknn" in backends}}
     t = time.monotonic()
