@@ -14,12 +14,15 @@ Recipes:
   all-int8     every node INT8 (the export recipe until this benchmark)
   head-float   the last conv of each box / class branch and what follows it in float
   silu-float   ORT: each SiLU in float between a float conv output and one rounding (RKNN fuses it anyway)
-  default      what `dsops export int8` does now (head-float + silu-float)
+  default      the export recipe (head-float + silu-float)
   percentile   all-int8 with percentile calibration on ORT (99.999) and mmse on RKNN
   default-percentile / default-entropy
                the default recipe with ORT's percentile / entropy calibration (RKNN: mmse / kl_divergence)
   default-stratified
-               the default recipe on a stratified calibration draw (classes, box sizes, brightness)
+               the default recipe on a stratified calibration draw (classes, box sizes, brightness): what
+               `dsops export int8` does since 2026-12-18
+Every other recipe calibrates on a seeded random draw, the export default until 2026-12-18, so the rows stored before
+then keep their meaning ("default" is the default recipe on that draw).
 """
 from __future__ import annotations
 
@@ -51,7 +54,7 @@ def run_one(run: Path, manifest: Path, recipe: str, seed: int, imgsz: int, backe
     from dsops.export.config import ExportConfig
     from dsops.export.int8 import export_int8
 
-    d = {"imgsz": imgsz, "calib": {"count": 20, "seed": seed, **RECIPES[recipe].get("calib", {})},
+    d = {"imgsz": imgsz, "calib": {"count": 20, "seed": seed, "strategy": "random", **RECIPES[recipe].get("calib", {})},
          "max_map50_drop": 100.0,
          "ort": {**RECIPES[recipe]["ort"], "enabled": "ort" in backends},
          "rknn": {**RECIPES[recipe]["rknn"], "enabled": "rknn" in backends}}

@@ -19,7 +19,9 @@ on the same test images (the RKNN model in RKNN Toolkit 2's host simulator), pri
 export.json and MODEL_CARD.md. The RKNN step needs the isolated toolkit environment: `dsops rknn setup` once (or
 --no-rknn).
 
-Default recipe: per-channel INT8 weights, 8-bit activations calibrated (min-max) on 20 random validation images.
+Default recipe: per-channel INT8 weights, 8-bit activations calibrated (min-max) on 20 validation images drawn
+to cover classes, box sizes and brightness (--calib-strategy stratified; on six trained models it kept every draw
+within 0.5 mAP50 point of FP32, where the paper's random draw, --calib-strategy random, missed once by 0.52).
 ONNX Runtime: each SiLU runs in float on the dequantized convolution output and is rounded once, at its output,
 as the NPU's fused Conv+SiLU is (--ort-silu float); ORT's own default rounds the pre-activation, the sigmoid and
 the product, which made fp32-trained models lose 1-2 mAP50 points. Both backends: the last convolution of each box
@@ -57,7 +59,9 @@ def add_arguments(parser) -> None:
     g.add_argument("--calib-count", type=int, help="calibration images (default 20)")
     g.add_argument("--calib-seed", type=int, help="seed of the draw (default 0)")
     g.add_argument("--calib-strategy", choices=("random", "stratified"),
-                   help="random (default, as the paper) or stratified over classes, box sizes and brightness")
+                   help="stratified (default): each image the one whose class, box size and brightness are "
+                        "least represented so far, ties in the seed's order; random: a seeded random draw, as "
+                        "the paper")
     add_split_arg(g, "--calib-split", help="default val")
     g = q.add_argument_group("ONNX Runtime INT8")
     g.add_argument("--no-ort", action="store_true", help="skip the ONNX Runtime INT8 model")
@@ -151,7 +155,7 @@ def _run_int8(args) -> int:
         print("dsops export: error: accuracy gate failed:\n  " + "\n  ".join(report.failures) + "\n"
               "  next: rerun with --rknn-analysis for the toolkit's per-layer accuracy_analysis "
               f"({args.output}/rknn/error_analysis.txt shows where the error enters), then try "
-              "--rknn-algorithm mmse, --rknn-hybrid auto, --calib-strategy stratified or --ort-calibration "
+              "--rknn-algorithm mmse, --rknn-hybrid auto, another --calib-seed or --ort-calibration "
               "percentile", file=sys.stderr)
         return 1
     return 0

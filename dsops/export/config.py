@@ -19,7 +19,7 @@ TARGET_PLATFORM = "rk3588"  # the RK3588S is the same NPU (3 cores, 6 TOPS) and 
 class CalibConfig:
     count: int = 20                    # the paper calibrated on 20 validation images
     seed: int = 0
-    strategy: str = "random"           # random | stratified (covers classes, box sizes and brightness)
+    strategy: str = "stratified"       # stratified (covers classes, box sizes, brightness) | random (the paper's)
     split: str = "val"
 
 

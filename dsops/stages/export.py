@@ -27,7 +27,7 @@ def run(params: dict, inputs: dict[str, Path], outputs: dict[str, Path], *, cont
         raise DataError("accuracy gate failed: " + "; ".join(report.failures) + "\n" + report.table,
                         file=str(inputs["run"]),
                         fix="set rknn.accuracy_analysis: true for the toolkit's per-layer accuracy_analysis, then try "
-                            "rknn.algorithm mmse, rknn.hybrid auto, calib.strategy stratified or ort.calibration "
+                            "rknn.algorithm mmse, rknn.hybrid auto, another calib.seed or ort.calibration "
                             "percentile (or raise max_map50_drop knowingly)")
     return {"gate": "passed", "eval_images": report.manifest["evaluation"]["images"],
             "results": {r["backend"]: {"mAP50": round(r["mAP50"], 2), "d_mAP50": r["d_mAP50"]}

@@ -9,18 +9,26 @@ from dsops.export.inputs import prepare
 from dsops.inference import letterbox
 
 
-def test_random_draw_is_20_validation_images_reproducible_from_the_seed(split_manifest):
+@pytest.mark.parametrize("strategy", ["random", "stratified"])
+def test_a_draw_is_20_validation_images_reproducible_from_the_seed(split_manifest, strategy):
     m = Manifest.read(split_manifest)
-    a = calibration.select(m, CalibConfig(), imgsz=96)
+    a = calibration.select(m, CalibConfig(strategy=strategy), imgsz=96)
     assert len(a) == 20 and len({s.key for s in a}) == 20
     assert all(s.split == "val" for s in a)
-    again = calibration.select(m, CalibConfig(seed=0), imgsz=96)
+    again = calibration.select(m, CalibConfig(seed=0, strategy=strategy), imgsz=96)
     assert [s.key for s in again] == [s.key for s in a]
-    other = calibration.select(m, CalibConfig(seed=1), imgsz=96)
+    other = calibration.select(m, CalibConfig(seed=1, strategy=strategy), imgsz=96)
     assert {s.key for s in other} != {s.key for s in a}
     # the manifest's line order does not change the draw
     shuffled = m.with_samples(list(reversed(m.samples)))
-    assert [s.key for s in calibration.select(shuffled, CalibConfig(), 96)] == [s.key for s in a]
+    assert [s.key for s in calibration.select(shuffled, CalibConfig(strategy=strategy), 96)] == [s.key for s in a]
+
+
+def test_the_default_draw_is_stratified(split_manifest):
+    m = Manifest.read(split_manifest)
+    default = calibration.select(m, CalibConfig(), imgsz=96)
+    assert [s.key for s in default] == [s.key for s in calibration.select(m, CalibConfig(strategy="stratified"), 96)]
+    assert [s.key for s in default] != [s.key for s in calibration.select(m, CalibConfig(strategy="random"), 96)]
 
 
 def test_stratified_draw_covers_classes_sizes_brightness_and_background(split_manifest):
