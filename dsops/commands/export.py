@@ -20,8 +20,8 @@ export.json and MODEL_CARD.md. The RKNN step needs the isolated toolkit environm
 --no-rknn).
 
 Default recipe: per-channel INT8 weights, 8-bit activations calibrated (min-max) on 20 validation images drawn
-to cover classes, box sizes and brightness (--calib-strategy stratified; on six trained models it kept every draw
-within 0.5 mAP50 point of FP32, where the paper's random draw, --calib-strategy random, missed once by 0.52).
+to cover classes, box sizes and brightness (--calib-strategy stratified; on five trained models it kept all 30
+draws within 0.5 mAP50 point of FP32, where the paper's random draw, --calib-strategy random, missed once by 0.52).
 ONNX Runtime: each SiLU runs in float on the dequantized convolution output and is rounded once, at its output,
 as the NPU's fused Conv+SiLU is (--ort-silu float); ORT's own default rounds the pre-activation, the sigmoid and
 the product, which made fp32-trained models lose 1-2 mAP50 points. Both backends: the last convolution of each box
