@@ -109,7 +109,7 @@ def dsops_row(args, model: str, manifest: Path, run: Path, precision: str, varia
     label = f"dsops {precision}" + (f" -> {s['precision']}" if precision != s["precision"] else "")
     label += "".join(f", {k}={v}" for k, v in variant.items())
     return {"row": label, "model": model, "precision": s["precision"], "config": cfg.to_dict(),
-            "threads": execution["threads"], "workers": execution["workers"],
+            "threads": execution["threads"], "workers": execution["workers"], "cache": execution["cache"],
             "img_s": steady(per_epoch), "img_s_per_epoch": per_epoch, "wall_s": round(wall, 1),
             "mAP50": s["final"].get("mAP50"), "mAP50_95": s["final"].get("mAP50_95"), "ultralytics_val": None,
             "load": [round(load0, 2), round(os.getloadavg()[0], 2)]}
@@ -141,7 +141,7 @@ def reference_row(args, model: str, manifest_path: Path, work: Path) -> dict:
     threads = (args.threads or usable_cores()) if args.reference_threads is None else args.reference_threads
     spec = {"data": str(data / "data.yaml"), "model": net, "imgsz": args.imgsz, "batch": args.batch,
             "epochs": args.epochs, "seed": args.seed, "optimizer": args.optimizer, "lr0": args.lr0,
-            "close_mosaic": args.close_mosaic, "deterministic": not args.fast, "cache": args.cache,
+            "close_mosaic": args.close_mosaic, "deterministic": not args.fast, "cache": bool(args.cache),
             "threads": threads, "val": not args.fast, "project": str(work / f"ultralytics-{model}"),
             "predict": [] if args.fast else [{"key": s.key, "path": str(m.image_path(s))} for s in val],
             "conf": 0.001, "iou": 0.7}
@@ -222,7 +222,9 @@ def main() -> None:
     ap.add_argument("--reference-threads", type=int, default=None,
                     help="the reference's threads if not --threads; 0: Ultralytics' own choice")
     ap.add_argument("--workers", type=int, default=2, help="dsops loader workers (Ultralytics uses none on CPU)")
-    ap.add_argument("--cache", action="store_true", help="decoded images in RAM (both sides)")
+    ap.add_argument("--cache", action=argparse.BooleanOptionalAction, default=None,
+                    help="decoded images in RAM on both sides, or on neither (default: each side's own default: "
+                         "dsops auto, which caches what fits in a quarter of the free memory; Ultralytics off)")
     ap.add_argument("--compile", action="store_true", help="dsops: torch.compile the train step")
     ap.add_argument("--reference-python", help="a Python with ultralytics installed (a scratch venv)")
     ap.add_argument("--fast", action="store_true", help="img/s only: 2 epochs, no validation, mosaic on")
@@ -248,7 +250,8 @@ def main() -> None:
     print(f"DroneNet {args.images} train / {args.val_images} val, imgsz {args.imgsz}, batch {args.batch}, "
           f"{args.epochs} epochs{' (fast: no validation)' if args.fast else ''}, seed {args.seed}, "
           f"{args.optimizer} lr0 {args.lr0}, close_mosaic {args.close_mosaic}, threads {args.threads or 'all'}, "
-          f"dsops workers {args.workers}{', cached' if args.cache else ''}{', compiled' if args.compile else ''}",
+          f"dsops workers {args.workers}, cache {'auto' if args.cache is None else ('on' if args.cache else 'off')}"
+          f"{', compiled' if args.compile else ''}",
           flush=True)
     rows = []
     with contextlib.ExitStack() as stack:

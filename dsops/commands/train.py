@@ -1,6 +1,8 @@
 """`dsops train`: train a detector on a split manifest; a run folder with every artefact; --resume; torchrun."""
 from __future__ import annotations
 
+import argparse
+
 from dsops.commands._common import add_json_flag, add_precision_arg, add_subset_arg, emit, flags_given
 
 NAME = "train"
@@ -42,8 +44,9 @@ def add_arguments(p) -> None:
     add_subset_arg(p)
     p.add_argument("--close-mosaic", type=int, dest="close_mosaic")
     p.add_argument("--weights", help="initialise from this checkpoint's weights (fine-tuning; same model and classes)")
-    p.add_argument("--ram-cache", "--cache", dest="cache", action="store_true", default=None,
-                   help="keep decoded images in RAM (config cache: true; --cache is the old spelling)")
+    p.add_argument("--ram-cache", "--cache", dest="cache", action=argparse.BooleanOptionalAction, default=None,
+                   help="keep decoded images in RAM, or not (config cache; default auto: when they fit in a quarter "
+                        "of the free memory; --cache is the old spelling)")
     p.add_argument("--exclude-unreviewed", action="store_true", default=None, dest="exclude_unreviewed",
                    help="leave out images pre-labelled by `dsops prelabel` that nobody reviewed")
     p.add_argument("--compile", action="store_true", default=None,

@@ -1,5 +1,6 @@
 """This machine's CPU: how many cores this process may use, and what the CPU is (model, the vector ISAs that decide
-which arithmetic is fast), so every figure a run records names the hardware it came from."""
+which arithmetic is fast), so every figure a run records names the hardware it came from; and how much memory is
+free for it."""
 from __future__ import annotations
 
 import os
@@ -40,6 +41,21 @@ def parse_cpuinfo(text: str, fallback_model: str = "unknown CPU") -> dict:
             flags = set(value.split())
             break
     return {"model": model, "isa": [f for f in ISA_FLAGS if f in flags], "cores": usable_cores()}
+
+
+def available_memory() -> int | None:
+    """Bytes the kernel could give this process now without swapping (Linux ``MemAvailable``: free memory plus the
+    page cache it can drop), else the free pages; None where neither is known."""
+    try:
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemAvailable:"):
+                return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return None
 
 
 def cpu_has_amx() -> bool:

@@ -38,6 +38,12 @@ def jpeg_reduction(width: int, height: int, imgsz: int) -> int:
     return k
 
 
+def decoded_bytes(samples: list[Sample], imgsz: int) -> int:
+    """What ``fill_cache`` would hold for these samples: each image RGB uint8 at its resized size (read from the
+    manifest's sizes; no image is opened)."""
+    return sum(w * h * 3 for w, h, _ in (fit_long_side(s.width, s.height, imgsz) for s in samples))
+
+
 class DetectionDataset(Dataset):
     """Items: ``(image uint8 CHW tensor, targets (N, 5) float [cls, x1, y1, x2, y2] pixels, index)``."""
 
@@ -58,6 +64,10 @@ class DetectionDataset(Dataset):
         self.epoch = int(epoch)
         if mosaic_on is not None:
             self.mosaic_on = self.augment and self.mosaic_p > 0 and mosaic_on
+
+    @property
+    def cached(self) -> bool:
+        return self._cache is not None
 
     def __len__(self) -> int:
         return len(self.samples)

@@ -26,7 +26,8 @@ class TrainConfig:
     augment: str | None = None         # pipeline YAML; None = pipelines/augment/default.yaml
     mosaic: float = 1.0                # probability of a 4-image mosaic per training image
     close_mosaic: int = 10             # mosaic off for the last N epochs
-    cache: bool = False                # keep decoded, resized images in RAM
+    cache: bool | None = None          # keep decoded, resized images in RAM; None (auto): when they fit in a quarter
+                                       # of the free memory (the same numbers either way, only faster)
     exclude_unreviewed: bool = False   # leave out images whose pre-labels nobody reviewed (dsops prelabel): their
                                        # untouched model boxes (and missed drones) would be trained on as truth
     # schedule

@@ -8,6 +8,7 @@ scheduler and every RNG state. Resuming a killed run therefore redoes the interr
 from __future__ import annotations
 
 import contextlib
+import multiprocessing
 import os
 import random
 import time
@@ -19,13 +20,14 @@ from torch import nn
 
 from dsops.augment import build_compose, load_pipeline
 from dsops.augment.pipeline import serialize
-from dsops.core.cpus import cpu_info, describe_cpu, usable_cores
+from dsops.core.cpus import available_memory, cpu_info, describe_cpu, usable_cores
 from dsops.core.device import autocast, resolve_device, resolve_precision
 from dsops.core.errors import DataError, UsageError
 from dsops.core.io import atomic_write_json, atomic_write_text, jsonable
 from dsops.core.manifest import Manifest
 from dsops.core.progress import progress_bar
 from dsops.data import DetectionDataset, build_loader
+from dsops.data.dataset import decoded_bytes
 from dsops.evaluate.metrics import confusion_matrix, evaluate, fitness, pr_at_max_f1
 from dsops.inference import TorchBackend, predict
 from dsops.train import distributed as D
@@ -40,6 +42,8 @@ from dsops.core.provenance import code_version, package_versions, split_hashes
 from dsops.train.record import read_results, write_results
 
 
+CACHE_RAM_SHARE = 0.25    # cache: auto keeps the decoded images in RAM when they fit in this share of the free memory
+                          # (the rest: the network, validation, the loader's prefetched batches, the user's other work)
 SYNC_BN_BELOW = 8         # per-GPU batch under which BatchNorm statistics get noisy enough to hurt (sync_bn: auto)
 REPORT_EVERY_S = 1.0      # the progress text reads the device at most this often
 CHECK_EVERY = 50          # steps between finite-loss checks: a device read (+ under DDP an all-reduce), same step
@@ -63,6 +67,25 @@ def resolve_sync_bn(sync_bn: bool | None, local_batch: int, world: int) -> tuple
                        f"{local_batch} images; below {SYNC_BN_BELOW} the statistics get noisy (set sync_bn: true, "
                        f"or leave it unset for auto)")
     return bool(sync_bn), None
+
+
+def resolve_cache(cache: bool | None, need: int, copies: int, available: int | None) -> tuple[bool, str | None]:
+    """-> (keep the decoded training images in RAM, a log line or None). None (auto): on when ``copies`` of the
+    ``need`` bytes fit in CACHE_RAM_SHARE of the ``available`` memory. The cache holds exactly what decoding gives,
+    so either way the run computes the same numbers; it only saves the decode of every image each epoch (on 2 CPU
+    cores, DroneNet at 320 px: 209 -> 65 ms of loader work per batch of 16, 12.5 -> 14.4 img/s; README)."""
+    size = f"{need / 2 ** 20:.0f} MB of resized images" + (f" x {copies} copies" if copies > 1 else "")
+    if cache is not None:
+        if cache and available is not None and need * copies > available:
+            return True, (f"warning: cache: true holds {size}, more than the {available / 2 ** 30:.1f} GB of memory "
+                          "available: expect swapping (set cache: false)")
+        return bool(cache), None
+    if available is None:
+        return False, "cache: auto, off: this system does not say how much memory is free (set cache: true to cache)"
+    room = f"{CACHE_RAM_SHARE:.0%} of the {available / 2 ** 30:.1f} GB available"
+    if need * copies <= CACHE_RAM_SHARE * available:
+        return True, f"cache: auto, on: {size} fit in {room}"
+    return False, f"cache: auto, off: {size} do not fit in {room} (cache: true forces it)"
 
 
 def seed_everything(seed: int, deterministic: bool, device: torch.device) -> None:
@@ -156,12 +179,17 @@ class Trainer:
                             fix=f"set batch <= {len(train)} (a multiple of the process count), or add images")
         self.pipeline = load_pipeline(cfg.augment)
         self.compose = build_compose(self.pipeline, seed=cfg.seed)
+        # Loader workers forked from this process share its cache; other start methods pickle a copy into each.
+        copies = self.dist.local_world * (1 + (cfg.workers if multiprocessing.get_start_method() != "fork" else 0))
+        cache, note = resolve_cache(cfg.cache, decoded_bytes(train, cfg.imgsz), copies, available_memory())
+        if note:
+            self.notes.append(note)
         self.train_set = DetectionDataset(self.manifest, train, cfg.imgsz, augment=True, pipeline=self.compose,
-                                          mosaic=cfg.mosaic, seed=cfg.seed, cache=cfg.cache)
+                                          mosaic=cfg.mosaic, seed=cfg.seed, cache=cache)
         # Every rank caches the whole split: its images change every epoch (one global permutation dealt round-robin)
         # and mosaic draws partners from all of them, so a shard would not cover what a rank reads. RAM: x ranks/node.
         self.cache_bytes = self.train_set.fill_cache(progress=self.progress and self.dist.main)
-        if self.cache_bytes and self.dist.local_world > 1:
+        if self.cache_bytes and self.dist.local_world > 1 and note is None:
             self.notes.append(f"cache: {self.cache_bytes / 2 ** 20:.0f} MB in each of the {self.dist.local_world} "
                               f"processes on this node ({self.dist.local_world * self.cache_bytes / 2 ** 30:.1f} GB)")
         self.local_batch = cfg.batch // self.dist.world
@@ -441,7 +469,7 @@ class Trainer:
                           "channels_last_probe": self.layout_probe,
                           "threads": torch.get_num_threads(), "world_size": self.dist.world,
                           "workers": self.cfg.workers, "accumulate": self.accumulate, "compile": self.cfg.compile,
-                          "cache_mb": round(self.cache_bytes / 2 ** 20, 1),
+                          "cache": self.train_set.cached, "cache_mb": round(self.cache_bytes / 2 ** 20, 1),
                           "deterministic": self.deterministic, "sync_bn": self.sync_bn},
             "seed": self.cfg.seed, "versions": package_versions(), "code": code_version(),
             "started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),

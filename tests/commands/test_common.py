@@ -96,7 +96,14 @@ def test_train_ram_cache_and_its_old_spelling_set_cache(flag):
     assert TrainConfig().replace(**flags_given(args, OVERRIDES)).cache is True
     assert build_parser().parse_args(["train", "m.jsonl", "--out", "r"]).cache is None  # not given: the config's
     action = next(a for path, opt, a in _options(build_parser()) if path == "dsops train" and opt == "--ram-cache")
-    assert action.option_strings == ["--ram-cache", "--cache"] and "--cache is the old spelling" in action.help
+    assert action.option_strings == ["--ram-cache", "--no-ram-cache", "--cache", "--no-cache"]
+    assert "--cache is the old spelling" in action.help
+
+
+@pytest.mark.parametrize("flag", ["--no-ram-cache", "--no-cache"])
+def test_train_no_ram_cache_pins_the_cache_off(flag):
+    args = build_parser().parse_args(["train", "m.jsonl", "--out", "r", flag])
+    assert args.cache is False and TrainConfig().replace(**flags_given(args, OVERRIDES)).cache is False
 
 
 def test_merge_flags_lays_given_flags_over_a_copy_of_the_config():

@@ -8,6 +8,7 @@ import torch
 from dsops.augment import build_compose, load_pipeline
 from dsops.core.manifest import Manifest
 from dsops.data import DetectionDataset, build_loader
+from dsops.data.dataset import decoded_bytes
 from dsops.data.loader import EpochSampler
 from dsops.data.mosaic import mosaic4
 
@@ -134,3 +135,15 @@ def test_ram_cache_is_filled_once_and_gives_the_same_items(manifest):
         xb, tb, _ = plain[i]
         assert torch.equal(xa, xb) and torch.equal(ta, tb)
     assert plain.fill_cache(progress=False) == 0
+
+
+def test_augmenting_cached_images_leaves_the_cache_as_decoded(manifest):
+    # mosaic, letterbox and albumentations must copy, never draw into the cached arrays: those are reused next epoch
+    cached = _dataset(manifest, cache=True)
+    assert cached.fill_cache(progress=False) == decoded_bytes(manifest.samples, 128)
+    before = [img.copy() for img, _ in cached._cache]
+    for epoch in range(3):
+        cached.set_epoch(epoch)
+        for i in range(len(cached)):
+            cached[i]
+    assert all(np.array_equal(a, img) for a, (img, _) in zip(before, cached._cache))

@@ -1,5 +1,5 @@
-"""What `optimizer: auto` and `channels_last: auto` choose, that a run records it with the CPU it ran on, and that
-the layout probe leaves the run it serves untouched."""
+"""What `optimizer: auto`, `channels_last: auto` and `cache: auto` choose, that a run records it with the CPU it ran
+on, and that the layout probe and the image cache leave the run they serve untouched."""
 from __future__ import annotations
 
 import json
@@ -10,10 +10,11 @@ import torch
 from dsops.core.cpus import describe_cpu, parse_cpuinfo
 from dsops.core.schema import validate
 from dsops.models import build_model
+from dsops.models.checkpoint import read_checkpoint
 from dsops.train import layout
 from dsops.train.config import TrainConfig
 from dsops.train.optim import AUTO_SGD_ABOVE_STEPS, resolve_optimizer
-from dsops.train.trainer import Trainer, train
+from dsops.train.trainer import Trainer, resolve_cache, train
 
 TINY = dict(model="yolo11n", imgsz=64, epochs=2, batch=8, nbs=8, workers=0, threads=1, warmup_epochs=0.5,
             close_mosaic=1, precision="fp32", deterministic=True, seed=3)
@@ -103,3 +104,39 @@ def test_run_records_cpu_layout_and_optimizer_choice(synth_manifest, tmp_path):
     assert resumed.optim.to_dict() == record["optimizer"] and resumed.channels_last == ex["channels_last"]
     assert isinstance(resumed.optimizer, torch.optim.AdamW)
     assert resumed.optimizer.param_groups[0]["initial_lr"] == 0.00125 and resumed.layout_probe is None
+
+
+MB, GB = 2 ** 20, 2 ** 30
+
+
+def test_cache_auto_caches_what_fits_a_quarter_of_the_free_memory():
+    on, note = resolve_cache(None, 200 * MB, 1, 1 * GB)
+    assert on and note == "cache: auto, on: 200 MB of resized images fit in 25% of the 1.0 GB available"
+    off, note = resolve_cache(None, 300 * MB, 1, 1 * GB)
+    assert not off and "300 MB of resized images do not fit in 25% of the 1.0 GB" in note and "cache: true" in note
+    # two DDP ranks on one node (or unforked workers) each hold a copy
+    assert resolve_cache(None, 200 * MB, 2, 1 * GB)[0] is False
+    assert "x 2 copies" in resolve_cache(None, 200 * MB, 2, 1 * GB)[1]
+    # unknown free memory: auto does not guess
+    off, note = resolve_cache(None, 1 * MB, 1, None)
+    assert not off and "does not say how much memory is free" in note
+    # a pinned choice is kept; caching more than the whole free memory says what it will cost
+    assert resolve_cache(False, 1 * MB, 1, 1 * GB) == (False, None)
+    assert resolve_cache(True, 300 * MB, 1, 1 * GB) == (True, None)
+    on, warning = resolve_cache(True, 2 * GB, 1, 1 * GB)
+    assert on and warning.startswith("warning:") and "swapping" in warning
+
+
+def test_cache_auto_caches_and_trains_exactly_as_without(synth_manifest, tmp_path):
+    train(TrainConfig(**{**TINY, "plots": False}), synth_manifest, tmp_path / "auto", progress=False)
+    train(TrainConfig(**{**TINY, "plots": False, "cache": False}), synth_manifest, tmp_path / "off", progress=False)
+    auto = json.loads((tmp_path / "auto" / "run.json").read_text())["execution"]
+    off = json.loads((tmp_path / "off" / "run.json").read_text())["execution"]
+    # 16 images at 64 px long side (320x240 -> 64x48): 16 * 64 * 48 * 3 bytes
+    assert auto["cache"] is True and auto["cache_mb"] == round(16 * 64 * 48 * 3 / MB, 1)
+    assert off["cache"] is False and off["cache_mb"] == 0
+    assert "cache: auto, on: 0 MB of resized images fit in 25% of the" in (tmp_path / "auto" / "train.log").read_text()
+    a, b = (read_checkpoint(tmp_path / r / "last.pt") for r in ("auto", "off"))
+    for key in ("train_model", "model"):
+        for name, t in a[key].items():
+            assert torch.equal(t, b[key][name]), f"{key}.{name} differs with the cache"
