@@ -254,6 +254,21 @@ def main() -> None:
           f"{', compiled' if args.compile else ''}",
           flush=True)
     rows = []
+
+    def save() -> None:  # after every row: a run cut short keeps what it measured
+        if not args.out:
+            return
+        doc = {"kind": "dsops.benchmark.train", "schema_version": 1,
+               "date": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "cpu": cpu,
+               "versions": {"dsops": dsops.__version__, "torch": torch.__version__,
+                            "python": platform.python_version()},
+               "load_average_start": list(load),
+               "args": {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()}, "rows": rows}
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        tmp = args.out.with_name(args.out.name + ".tmp")
+        tmp.write_text(json.dumps(doc, indent=1) + "\n")
+        tmp.replace(args.out)
+
     with contextlib.ExitStack() as stack:
         work = args.work or Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="dsops-bench-train-")))
         work.mkdir(parents=True, exist_ok=True)
@@ -261,6 +276,7 @@ def main() -> None:
         for model in args.models:
             if args.reference_python:
                 rows.append(reference_row(args, model, manifest, work))
+                save()
             elif model in STORED_REFERENCE:
                 ref = STORED_REFERENCE[model]
                 rows.append({**ref, "model": model, "row": f"{ref['row']}, {ref['date']}, {ref['cpu']}"})
@@ -273,17 +289,10 @@ def main() -> None:
                 run = work / f"dsops-{model}-{i}"
                 shutil.rmtree(run, ignore_errors=True)  # a kept --work folder from an earlier run
                 rows.append(dsops_row(args, model, manifest, run, precision, variant))
+                save()
             print(f"{model}, {line(rows[-1])}", flush=True)
     print("\n" + table(rows))
     if args.out:
-        doc = {"kind": "dsops.benchmark.train", "schema_version": 1,
-               "date": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "cpu": cpu,
-               "versions": {"dsops": dsops.__version__, "torch": torch.__version__,
-                            "python": platform.python_version()},
-               "load_average_start": list(load),
-               "args": {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()}, "rows": rows}
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(json.dumps(doc, indent=1) + "\n")
         print(f"wrote {args.out}")
 
 
