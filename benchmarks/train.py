@@ -48,12 +48,14 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))  # this checkout's dsops, wherever the interpreter's own install points
 DRONENET = Path(os.environ.get("DSOPS_DRONENET", ROOT.parent / "shared" / "datasets" / "drone-net"))
 REFERENCE_SCRIPT = Path(__file__).resolve().with_name("train_reference.py")
-# The last full comparison on a CPU without AMX (issue 15), shown when no reference interpreter is given.
+# The last full comparison on a CPU without AMX (issue 15; benchmarks/results/train-vs-ultralytics-amd-epyc-e10.json),
+# shown when no reference interpreter is given. Both sides on all cores, as the benchmark runs them by default.
 STORED_REFERENCE = {
-    "adg-yolo": {"row": "Ultralytics (stored)", "date": "2026-12-16", "cpu": "AMD EPYC (Zen 3), 2 cores; avx2, no "
-                 "avx512f, no amx_bf16", "versions": {"ultralytics": "8.4.190", "torch": "2.14.1"},
-                 "img_s": 6.6, "wall_s": 616.0, "mAP50": 0.259, "mAP50_95": 0.095,
-                 "ultralytics_val": {"mAP50": 0.222, "mAP50_95": 0.074},
+    "adg-yolo": {"row": "Ultralytics (stored; 2 threads, 0 workers)", "date": "2026-12-23",
+                 "cpu": "AMD EPYC (Zen 3), 2 cores; avx2, no avx512f, no amx_bf16",
+                 "versions": {"ultralytics": "8.4.190", "torch": "2.14.1"},
+                 "threads": 2, "workers": 0, "img_s": 10.64, "wall_s": 445.5, "mAP50": 0.212, "mAP50_95": 0.066,
+                 "ultralytics_val": {"mAP50": 0.195, "mAP50_95": 0.053},
                  "schedule": "DroneNet 400 / 100, imgsz 320, batch 16, 10 epochs, SGD lr0 0.01, seed 0"},
 }
 

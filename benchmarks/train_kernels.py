@@ -154,9 +154,12 @@ def main(argv=None) -> int:
     if args.json:
         from dsops.core.io import atomic_write_json
 
+        import torch
+
         atomic_write_json(args.json, {
-            "kind": "dsops.benchmark.train_kernels", "cpu": describe_cpu(), "args": {k: v for k, v in vars(args).items()
-                                                                                     if k not in ("json", "child")},
+            "kind": "dsops.benchmark.train_kernels", "date": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+            "cpu": describe_cpu(), "torch": torch.__version__,
+            "args": {k: v for k, v in vars(args).items() if k not in ("json", "child")},
             "rows": [{"kind": k, "pass": p, **r} for (k, p), r in rows.items()], "step_ms": step_ms,
             "onednn_ms": onednn_ms, "conv_ms": conv_ms, "sgemm_gflop_s": tail["sgemm_gflop_s"],
             "conv_forwards": tail["conv_forwards"], "conv_forwards_outside_onednn": outside,
