@@ -73,7 +73,7 @@ def resolve_cache(cache: bool | None, need: int, copies: int, available: int | N
     """-> (keep the decoded training images in RAM, a log line or None). None (auto): on when ``copies`` of the
     ``need`` bytes fit in CACHE_RAM_SHARE of the ``available`` memory. The cache holds exactly what decoding gives,
     so either way the run computes the same numbers; it only saves the decode of every image each epoch (on 2 CPU
-    cores, DroneNet at 320 px: 209 -> 65 ms of loader work per batch of 16, 12.5 -> 14.4 img/s; README)."""
+    cores, DroneNet at 320 px: 209 -> 65 ms of loader work per batch of 16; training 12.3 -> 13.1 img/s; README)."""
     size = f"{need / 2 ** 20:.0f} MB of resized images" + (f" x {copies} copies" if copies > 1 else "")
     if cache is not None:
         if cache and available is not None and need * copies > available:
@@ -180,7 +180,9 @@ class Trainer:
         self.pipeline = load_pipeline(cfg.augment)
         self.compose = build_compose(self.pipeline, seed=cfg.seed)
         # Loader workers forked from this process share its cache; other start methods pickle a copy into each.
-        copies = self.dist.local_world * (1 + (cfg.workers if multiprocessing.get_start_method() != "fork" else 0))
+        # (Asked without fixing the start method as a side effect: the user may still set it.)
+        start = multiprocessing.get_start_method(allow_none=True) or multiprocessing.get_all_start_methods()[0]
+        copies = self.dist.local_world * (1 + (cfg.workers if start != "fork" else 0))
         cache, note = resolve_cache(cfg.cache, decoded_bytes(train, cfg.imgsz), copies, available_memory())
         if note:
             self.notes.append(note)
