@@ -1,6 +1,7 @@
 """Shared fixtures. Everything a test writes goes under pytest's tmp_path or the project's .dsops/ folder."""
 from __future__ import annotations
 
+import importlib.util
 import os
 from pathlib import Path
 
@@ -22,6 +23,14 @@ os.environ.setdefault("NO_ALBUMENTATIONS_UPDATE", "1")
 def layout_cache(tmp_path_factory):
     """The trainer's memory-layout cache (dsops.train.layout) for this test session only, never the user's."""
     os.environ["DSOPS_CACHE_DIR"] = str(tmp_path_factory.mktemp("dsops-cache"))
+
+
+def load_benchmark(name: str):
+    """benchmarks/NAME.py as a module: the benchmarks are scripts, not a package, and their tests call them."""
+    spec = importlib.util.spec_from_file_location(name, ROOT / "benchmarks" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
 @pytest.fixture(scope="session")

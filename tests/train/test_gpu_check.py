@@ -3,21 +3,16 @@ copy + re-pointed manifest), run both sides for a few seconds at 64 px, report. 
 here and in CI) its side is skipped with a message."""
 from __future__ import annotations
 
-import importlib.util
 import json
-from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[2]
+from tests.conftest import load_benchmark
 
 
 @pytest.fixture(scope="module")
 def gpu_check():
-    spec = importlib.util.spec_from_file_location("gpu_train", ROOT / "benchmarks" / "gpu_train.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_benchmark("gpu_train")
 
 
 def test_dry_run_on_the_cpu(gpu_check, synth_manifest, tmp_path, capsys):

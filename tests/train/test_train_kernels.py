@@ -1,24 +1,18 @@
 """benchmarks/train_kernels.py: oneDNN's verbose log of one training step, read into per-kernel time and GFLOP/s."""
 from __future__ import annotations
 
-import importlib.util
 import json
-from pathlib import Path
 
 import pytest
 import torch
 
 from dsops.models import build_model
-
-ROOT = Path(__file__).resolve().parents[2]
+from tests.conftest import load_benchmark
 
 
 @pytest.fixture(scope="module")
 def bench():
-    spec = importlib.util.spec_from_file_location("train_kernels", ROOT / "benchmarks" / "train_kernels.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_benchmark("train_kernels")
 
 
 def test_problem_descriptors_give_kind_and_direct_convolution_flop(bench):
