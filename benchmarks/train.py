@@ -3,7 +3,7 @@
     # the full comparison (the default schedule: 400 train / 100 val, imgsz 320, batch 16, 10 epochs, seed 0,
     # SGD lr0 0.01 for both, from scratch); Ultralytics runs in its own venv, never in dsops':
     .venv/bin/python benchmarks/train.py --reference-python /work/refvenv/bin/python --precision fp32 bf16 \\
-        --variant "optimizer=AdamW lr0=0.002 momentum=0.9 warmup_bias_lr=0" --out benchmarks/results/train-CPU.json
+        --variant optimizer=auto --variant optimizer=AdamW --variant cache=false --out benchmarks/results/train-CPU.json
     .venv/bin/python benchmarks/train.py --fast --cache --compile            # img/s only (2 epochs, no validation)
 
 Rows per model: the reference (or, without --reference-python, its stored figure with date and CPU), then dsops
