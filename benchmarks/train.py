@@ -258,6 +258,8 @@ def main() -> None:
     rows = []
 
     def save() -> None:  # after every row: a run cut short keeps what it measured
+        from dsops.core.io import atomic_write_json
+
         if not args.out:
             return
         doc = {"kind": "dsops.benchmark.train", "schema_version": 1,
@@ -266,10 +268,7 @@ def main() -> None:
                             "python": platform.python_version()},
                "load_average_start": list(load),
                "args": {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()}, "rows": rows}
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        tmp = args.out.with_name(args.out.name + ".tmp")
-        tmp.write_text(json.dumps(doc, indent=1) + "\n")
-        tmp.replace(args.out)
+        atomic_write_json(args.out, doc, indent=1)
 
     with contextlib.ExitStack() as stack:
         work = args.work or Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="dsops-bench-train-")))

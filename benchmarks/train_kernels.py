@@ -30,6 +30,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 MARK = "DSOPS-TIMED-STEP"
+CONV_KINDS = ("kxk", "1x1", "depthwise")
 PASSES = {"forward_training": "forward", "backward_data": "backward data", "backward_weights": "backward weights"}
 _PROBLEM = re.compile(r"(?:g(?P<g>\d+))?mb(?P<mb>\d+)_ic(?P<ic>\d+)oc(?P<oc>\d+)_.*?oh(?P<oh>\d+).*?kh(?P<kh>\d+)"
                       r".*?ow(?P<ow>\d+).*?kw(?P<kw>\d+)")
@@ -133,10 +134,11 @@ def main(argv=None) -> int:
         raise SystemExit("the child printed no timed step: " + proc.stderr[-2000:])
     rows = summarize(parts[1].splitlines())
     tail = json.loads(parts[2].strip().splitlines()[-1])
-    conv_ms = sum(r["ms"] for (kind, _), r in rows.items() if kind in ("kxk", "1x1", "depthwise"))
+    conv_ms = sum(r["ms"] for (kind, _), r in rows.items() if kind in CONV_KINDS)
     onednn_ms = sum(r["ms"] for r in rows.values())
     step_ms = tail["step_s"] * 1000
-    print(f"{describe_cpu()}; torch threads {args.threads}; {args.model}, batch {args.batch}, {args.imgsz} px, "
+    cpu = describe_cpu()
+    print(f"{cpu}; torch threads {args.threads}; {args.model}, batch {args.batch}, {args.imgsz} px, "
           f"{args.precision}, {args.layout}; one forward + backward")
     print("| convolution | pass | ms | calls | GFLOP | GFLOP/s |\n|---|---|---:|---:|---:|---:|")
     for (kind, p), r in sorted(rows.items(), key=lambda kv: -kv[1]["ms"]):
@@ -144,7 +146,7 @@ def main(argv=None) -> int:
         print(f"| {kind} | {p or '–'} | {r['ms']:.1f} | {r['calls']} | {r['gflop']:.2f} | {rate} |")
     ceiling = args.batch / (conv_ms / 1000)
     outside = tail["conv_forwards"] - sum(r["calls"] for (kind, p), r in rows.items()
-                                          if kind in ("kxk", "1x1", "depthwise") and p == "forward")
+                                          if kind in CONV_KINDS and p == "forward")
     print(f"step {step_ms:.0f} ms ({args.batch / tail['step_s']:.1f} img/s): oneDNN {onednn_ms:.0f} ms (convolutions "
           f"{conv_ms:.0f}), the rest {step_ms - onednn_ms:.0f} ms; SGEMM 2048^3 {tail['sgemm_gflop_s']:.0f} GFLOP/s; "
           f"ceiling with everything but the convolutions free: {ceiling:.1f} img/s")
@@ -152,13 +154,13 @@ def main(argv=None) -> int:
         print(f"{outside} of {tail['conv_forwards']} convolutions ran outside oneDNN (ATen's own kernels; PyTorch "
               "picks them for some small problems): their time is in 'the rest', and the ceiling leaves them out")
     if args.json:
-        from dsops.core.io import atomic_write_json
-
         import torch
+
+        from dsops.core.io import atomic_write_json
 
         atomic_write_json(args.json, {
             "kind": "dsops.benchmark.train_kernels", "date": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-            "cpu": describe_cpu(), "torch": torch.__version__,
+            "cpu": cpu, "torch": torch.__version__,
             "args": {k: v for k, v in vars(args).items() if k not in ("json", "child")},
             "rows": [{"kind": k, "pass": p, **r} for (k, p), r in rows.items()], "step_ms": step_ms,
             "onednn_ms": onednn_ms, "conv_ms": conv_ms, "sgemm_gflop_s": tail["sgemm_gflop_s"],
