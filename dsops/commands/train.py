@@ -49,6 +49,9 @@ def add_arguments(p) -> None:
                         "of the free memory; --cache is the old spelling)")
     p.add_argument("--exclude-unreviewed", action="store_true", default=None, dest="exclude_unreviewed",
                    help="leave out images pre-labelled by `dsops prelabel` that nobody reviewed")
+    p.add_argument("--allocator", choices=["auto", "system"],
+                   help="auto (default): on the CPU, glibc malloc keeps freed memory for the next step instead of "
+                        "faulting it in again; system: leave malloc as it is")
     p.add_argument("--compile", action="store_true", default=None,
                    help="torch.compile the train step (~20%% faster on CPU after a compile of minutes)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars (one line per epoch)")
@@ -56,7 +59,7 @@ def add_arguments(p) -> None:
 
 
 OVERRIDES = ("model", "scale", "imgsz", "epochs", "time_budget", "batch", "lr0", "workers", "device", "threads", "precision", "augment", "seed",
-             "max_train_images", "subset", "close_mosaic", "cache", "compile", "weights", "exclude_unreviewed")
+             "max_train_images", "subset", "close_mosaic", "cache", "allocator", "compile", "weights", "exclude_unreviewed")
 
 
 def run(args) -> int:

@@ -64,6 +64,8 @@ class TrainConfig:
     deterministic: bool | None = None  # None: true on the CPU (exact resume), false on CUDA (cudnn.benchmark)
     sync_bn: bool | None = None        # DDP: BatchNorm over all ranks; None: on below 8 images per rank
     dist_timeout: float = 3600.0       # DDP: seconds any collective may wait (others wait while rank 0 validates)
+    allocator: str = "auto"            # "auto": on the CPU, glibc malloc keeps freed memory for the next step (no
+                                       # page faults re-fetching it); "system": malloc as the process has it
     compile: bool = False              # torch.compile the train step: ~20 % faster in bf16 on AMX, minutes to compile
     # validation
     val_interval: int = 1              # validate every N epochs (always after the last)

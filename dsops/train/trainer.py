@@ -21,6 +21,7 @@ from torch import nn
 from dsops.augment import build_compose, load_pipeline
 from dsops.augment.pipeline import serialize
 from dsops.core.cpus import available_memory, cpu_info, describe_cpu, usable_cores
+from dsops.core.malloc import keep_freed_memory, restore_defaults
 from dsops.core.device import autocast, resolve_device, resolve_precision
 from dsops.core.errors import DataError, UsageError
 from dsops.core.io import atomic_write_json, atomic_write_text, jsonable
@@ -144,6 +145,13 @@ class Trainer:
             self.notes.append(f"resumed a {recorded} run in {self.precision}")
         self.deterministic = resolve_deterministic(cfg.deterministic, self.device)
         torch.set_num_threads(process_threads(cfg.threads, self.dist.local_world))
+        self.allocator = (keep_freed_memory(cfg.allocator) if self.device.type == "cpu"
+                          else {"retain_freed": False, "reason": f"training on {self.device.type}"})
+        if self.allocator["retain_freed"]:
+            self.notes.append(f"allocator: {self.allocator['allocator']} malloc keeps freed memory for the next step "
+                              "(mmap off, no heap trim; `allocator: system` leaves it alone)")
+        elif self.device.type == "cpu":
+            self.notes.append(f"allocator: malloc left as it is: {self.allocator['reason']}")
         seed_everything(cfg.seed, self.deterministic, self.device)
         self._setup_data()
         self._setup_model()
@@ -288,6 +296,13 @@ class Trainer:
 
     # --- the loop -------------------------------------------------------------------------------------------
     def fit(self) -> dict:
+        try:
+            return self._fit()
+        finally:
+            if self.allocator["retain_freed"]:
+                restore_defaults()
+
+    def _fit(self) -> dict:
         cfg = self.cfg
         if self.dist.main:
             self.run_dir.mkdir(parents=True, exist_ok=True)
@@ -471,7 +486,8 @@ class Trainer:
                           "channels_last_probe": self.layout_probe,
                           "threads": torch.get_num_threads(), "world_size": self.dist.world,
                           "workers": self.cfg.workers, "accumulate": self.accumulate, "compile": self.cfg.compile,
-                          "cache": self.train_set.cached, "cache_mb": round(self.cache_bytes / 2 ** 20, 1),
+                          "allocator": self.allocator, "cache": self.train_set.cached,
+                          "cache_mb": round(self.cache_bytes / 2 ** 20, 1),
                           "deterministic": self.deterministic, "sync_bn": self.sync_bn},
             "seed": self.cfg.seed, "versions": package_versions(), "code": code_version(),
             "started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),

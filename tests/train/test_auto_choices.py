@@ -7,6 +7,7 @@ import json
 import pytest
 import torch
 
+from dsops.core import malloc
 from dsops.core.cpus import describe_cpu, parse_cpuinfo
 from dsops.core.schema import validate
 from dsops.models import build_model
@@ -98,6 +99,11 @@ def test_run_records_cpu_layout_and_optimizer_choice(synth_manifest, tmp_path):
     first = (run / "train.log").read_text().splitlines()[0]
     assert f" on {ex['cpu']['model']} (" in first and "AdamW lr0 0.00125 (auto: 4 steps" in first
     assert "layout: channels_last" in (run / "train.log").read_text()
+    # on glibc, malloc kept freed memory during the run (what it was left as otherwise, and why)
+    kept = malloc.why_not("auto") is None
+    assert ex["allocator"]["retain_freed"] is kept
+    assert ("malloc keeps freed memory for the next step" if kept else "allocator: malloc left as it is: "
+            ) in (run / "train.log").read_text()
 
     # a resume keeps what auto chose and the layout, even where the config would now choose otherwise
     resumed = Trainer(TrainConfig(**TINY), synth_manifest, run, resume=True, progress=False)
