@@ -21,6 +21,34 @@ BN_EPS = 1e-3
 BN_MOMENTUM = 0.03
 
 
+class _CatDenseGrads(torch.autograd.Function):
+    """``torch.cat`` whose backward hands each input a dense gradient in that input's layout. The gradient of a
+    concatenated input is a slice of the output's gradient, which in channels_last (and NCHW with batch > 1) is not
+    dense; BatchNorm's and SiLU's backward kernels then take a generic path, ~9x slower on 16 x 16 x 160 x 160
+    (5.2 ms against 0.6 ms a call on a 2-core AMD EPYC): copying the slice first costs a tenth of that."""
+
+    @staticmethod
+    def forward(ctx, dim: int, *xs: torch.Tensor) -> torch.Tensor:
+        ctx.dim, ctx.sizes = dim, [x.shape[dim] for x in xs]
+        ctx.formats = [torch.channels_last if x.dim() == 4 and x.shape[1] > 1 and x.stride(1) == 1
+                       else torch.contiguous_format for x in xs]
+        return torch.cat(xs, dim)
+
+    @staticmethod
+    def backward(ctx, grad: torch.Tensor):
+        parts = grad.split(ctx.sizes, ctx.dim)
+        return (None, *(g.contiguous(memory_format=f) for g, f in zip(parts, ctx.formats)))
+
+
+def cat(xs: list[torch.Tensor] | tuple[torch.Tensor, ...], dim: int = 1) -> torch.Tensor:
+    """Concatenate; when autograd records it (training, eager), with dense gradients for the inputs (above).
+    Tracing, scripting, ONNX export and torch.compile see a plain ``torch.cat``."""
+    if (torch.is_grad_enabled() and any(x.requires_grad for x in xs) and not torch.jit.is_scripting()
+            and not torch.jit.is_tracing() and not torch.compiler.is_compiling()):
+        return _CatDenseGrads.apply(dim, *xs)
+    return torch.cat(xs, dim)
+
+
 def autopad(k: int, p: int | None = None, d: int = 1) -> int:
     """'Same' padding for an odd kernel ``k`` with dilation ``d``."""
     if p is not None:
@@ -78,7 +106,7 @@ class GhostConv(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         y = self.cv1(x)  # (B, c2/2, H', W')
-        return torch.cat((y, self.cv2(y)), 1)
+        return cat((y, self.cv2(y)), 1)
 
 
 class GhostBottleneck(nn.Module):
@@ -127,7 +155,7 @@ class C3(nn.Module):
         self.m: nn.Module = nn.Sequential(*(Bottleneck(c_, c_, shortcut, g, k=(1, 3), e=1.0) for _ in range(n)))
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.cv3(torch.cat((self.m(self.cv1(x)), self.cv2(x)), 1))
+        return self.cv3(cat((self.m(self.cv1(x)), self.cv2(x)), 1))
 
 
 class C3Ghost(C3):
@@ -162,7 +190,7 @@ class C2f(nn.Module):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         y = list(self.cv1(x).chunk(2, 1))  # 2 x (B, c, H, W)
         y.extend(m(y[-1]) for m in self.m)
-        return self.cv2(torch.cat(y, 1))  # (B, (2 + n) c, H, W) -> (B, c2, H, W)
+        return self.cv2(cat(y, 1))  # (B, (2 + n) c, H, W) -> (B, c2, H, W)
 
 
 class C3k2(C2f):
@@ -190,7 +218,7 @@ class ADown(nn.Module):
         x1, x2 = x.chunk(2, 1)
         x1 = self.cv1(x1)  # (B, c2/2, H/2, W/2)
         x2 = self.cv2(F.max_pool2d(x2, 3, 2, 1))
-        return torch.cat((x1, x2), 1)
+        return cat((x1, x2), 1)
 
 
 class SPPF(nn.Module):
@@ -206,7 +234,7 @@ class SPPF(nn.Module):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         y = [self.cv1(x)]
         y.extend(self.m(y[-1]) for _ in range(3))
-        return self.cv2(torch.cat(y, 1))
+        return self.cv2(cat(y, 1))
 
 
 class Attention(nn.Module):
@@ -262,7 +290,7 @@ class C2PSA(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         a, b = self.cv1(x).split((self.c, self.c), dim=1)
-        return self.cv2(torch.cat((a, self.m(b)), 1))
+        return self.cv2(cat((a, self.m(b)), 1))
 
 
 class Concat(nn.Module):
@@ -271,7 +299,7 @@ class Concat(nn.Module):
         self.d = dim
 
     def forward(self, xs: list[torch.Tensor]) -> torch.Tensor:
-        return torch.cat(xs, self.d)
+        return cat(xs, self.d)
 
 
 class DFL(nn.Module):

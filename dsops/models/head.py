@@ -14,7 +14,7 @@ import math
 import torch
 from torch import nn
 
-from dsops.models.blocks import DFL, Conv, DWConv
+from dsops.models.blocks import DFL, Conv, DWConv, cat
 
 HEAD_STYLES = ("v8", "v11")
 
@@ -75,7 +75,7 @@ class Detect(nn.Module):
 
     def raw(self, xs: list[torch.Tensor]) -> list[torch.Tensor]:
         """Per level ``(B, 4 reg_max + nc, H, W)``: box logits then class logits."""
-        return [torch.cat((self.cv2[i](x), self.cv3[i](x)), 1) for i, x in enumerate(xs)]
+        return [cat((self.cv2[i](x), self.cv3[i](x)), 1) for i, x in enumerate(xs)]
 
     def decode(self, feats: list[torch.Tensor]) -> torch.Tensor:
         """Raw level maps -> ``(B, 4 + nc, A)`` with cx, cy, w, h in pixels and sigmoid scores, always fp32.
