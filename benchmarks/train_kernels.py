@@ -2,7 +2,8 @@
 own matrix-multiply rate, so a training speed can be read against what the hardware allows.
 
     .venv/bin/python benchmarks/train_kernels.py [--model adg-yolo] [--imgsz 320] [--batch 16] [--threads 2]
-                                                 [--layout channels_last|nchw] [--precision fp32|bf16] [--json out.json]
+                                                 [--layout channels_last|nchw] [--precision fp32|bf16]
+                                                 [--allocator auto|system] [--json out.json]
 
 One forward + backward of the network (random input, the sum of its outputs as the loss; after --warmup untimed
 steps that build oneDNN's primitives) runs in a child process with ``ONEDNN_VERBOSE=1``, which logs every oneDNN
@@ -10,7 +11,8 @@ primitive with its problem and milliseconds. Per convolution kind (k x k, 1 x 1,
 backward data, backward weights) it prints the time, the calls, the GFLOP and the GFLOP/s; then the step's wall time,
 what oneDNN took of it (the rest: BatchNorm, SiLU, concatenation, pooling, autograd), the rate of a 2048^3 SGEMM on
 the same threads, and the ceiling: batch / convolution seconds, the img/s a step could reach if everything but the
-convolutions were free. A trainer on the same kernels (dsops, or Ultralytics) cannot pass that ceiling. Convolutions
+convolutions were free, and the page faults of the step (``--allocator`` as the trainer's: auto keeps freed memory
+for the next step, system leaves glibc's malloc as it is). A trainer on the same kernels (dsops, or Ultralytics) cannot pass that ceiling. Convolutions
 PyTorch sends to its own kernels instead (it does for some small problems, e.g. 1 x 1 at batch 2 on one thread) are
 counted and named, not timed.
 """
@@ -68,11 +70,15 @@ def summarize(verbose_lines: list[str]) -> dict:
 
 
 def child(args) -> None:
+    import resource
+
     import torch
 
+    from dsops.core.malloc import keep_freed_memory
     from dsops.models import build_model
 
     torch.set_num_threads(args.threads)
+    allocator = keep_freed_memory(args.allocator)
     model = build_model(args.model, nc=args.nc).train()
     x = torch.randn(args.batch, 3, args.imgsz, args.imgsz)
     if args.layout == "channels_last":
@@ -91,9 +97,11 @@ def child(args) -> None:
     hooks = [m.register_forward_hook(lambda *_: calls.__setitem__(0, calls[0] + 1))
              for m in model.modules() if isinstance(m, torch.nn.Conv2d)]
     print(MARK, flush=True)
+    faults = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
     t = time.perf_counter()
     step()
     step_s = time.perf_counter() - t
+    faults = resource.getrusage(resource.RUSAGE_SELF).ru_minflt - faults
     print(MARK, flush=True)
     for h in hooks:
         h.remove()
@@ -103,7 +111,8 @@ def child(args) -> None:
     for _ in range(5):
         a @ b
     sgemm = 2 * 2048 ** 3 * 5 / (time.perf_counter() - t) / 1e9
-    print(json.dumps({"step_s": step_s, "sgemm_gflop_s": sgemm, "conv_forwards": calls[0]}), flush=True)
+    print(json.dumps({"step_s": step_s, "sgemm_gflop_s": sgemm, "conv_forwards": calls[0], "page_faults": faults,
+                      "allocator": allocator}), flush=True)
 
 
 def main(argv=None) -> int:
@@ -117,6 +126,7 @@ def main(argv=None) -> int:
     ap.add_argument("--threads", type=int, default=usable_cores())
     ap.add_argument("--layout", choices=["channels_last", "nchw"], default="channels_last")
     ap.add_argument("--precision", choices=["fp32", "bf16"], default="fp32")
+    ap.add_argument("--allocator", choices=["auto", "system"], default="auto")
     ap.add_argument("--warmup", type=int, default=3)
     ap.add_argument("--json", type=Path, help="write the table as JSON here")
     ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
@@ -150,6 +160,9 @@ def main(argv=None) -> int:
     print(f"step {step_ms:.0f} ms ({args.batch / tail['step_s']:.1f} img/s): oneDNN {onednn_ms:.0f} ms (convolutions "
           f"{conv_ms:.0f}), the rest {step_ms - onednn_ms:.0f} ms; SGEMM 2048^3 {tail['sgemm_gflop_s']:.0f} GFLOP/s; "
           f"ceiling with everything but the convolutions free: {ceiling:.1f} img/s")
+    kept = tail["allocator"]["retain_freed"]
+    print(f"page faults in the step: {tail['page_faults']} (malloc "
+          f"{'keeps freed memory' if kept else 'as it is: ' + tail['allocator']['reason']})")
     if outside:
         print(f"{outside} of {tail['conv_forwards']} convolutions ran outside oneDNN (ATen's own kernels; PyTorch "
               "picks them for some small problems): their time is in 'the rest', and the ceiling leaves them out")
@@ -165,6 +178,7 @@ def main(argv=None) -> int:
             "rows": [{"kind": k, "pass": p, **r} for (k, p), r in rows.items()], "step_ms": step_ms,
             "onednn_ms": onednn_ms, "conv_ms": conv_ms, "sgemm_gflop_s": tail["sgemm_gflop_s"],
             "conv_forwards": tail["conv_forwards"], "conv_forwards_outside_onednn": outside,
+            "page_faults": tail["page_faults"], "allocator": tail["allocator"],
             "ceiling_img_s": ceiling})
     return 0
 
