@@ -83,34 +83,35 @@ def test_the_gate_and_interval_are_in_the_table_the_json_and_the_card(exported):
 
 
 def test_a_calibration_that_crushes_the_scores_fails_the_gate(trained_run, rknn_py, tmp_path):
-    """Calibrated on black frames with the head quantized too (--*-keep-float none), the class logits' range is
-    that of frames with nothing in them: a real drone's logit clips to it and its score collapses. ORT INT8 loses
-    ~38 mAP50 points on this model and the gate must fail the export for it.
+    """Calibrated on frames of the letterbox's own gray (114) with the head quantized too (--*-keep-float none),
+    every activation's range is that of a constant map, with no edge anywhere (black frames still have one, at the
+    letterbox border): real images clip in every layer and the scores collapse. The gate must fail the export.
 
-    Measured on the same model: RKNN's quantizer keeps its mAP50 even so (min cosine 0.82), and with the default
-    recipe (head in float) the black calibration costs ORT no mAP50 either: the activation ranges of constant
-    frames come from BatchNorm's biases more than from the image."""
+    Measured on this fixture (2-core AMD EPYC, 2026-12-24): ORT INT8 lost 91 of 91 mAP50 points, RKNN INT8 56.
+    Black frames, used before, crushed ORT by 38 points on one trained fixture and by 5 (inside the interval: the
+    gate passed) on the next, once a change of gradient layout moved training's rounding: too close to call."""
     import cv2
 
     run, manifest_path, imgsz = trained_run
     m = Manifest.read(manifest_path)
-    dark = tmp_path / "dark"
-    dark.mkdir()
+    gray = tmp_path / "gray"
+    gray.mkdir()
     samples = []
     for i, s in enumerate(m.samples):
         if s.split != "val":
             samples.append(s)
             continue
-        name = f"dark_{i:03d}.png"
-        cv2.imwrite(str(dark / name), np.zeros((s.height, s.width, 3), np.uint8))
-        samples.append(s.replace(image=name, source="dark", sha256=sha256_file(dark / name), annotation=None))
+        name = f"gray_{i:03d}.png"
+        cv2.imwrite(str(gray / name), np.full((s.height, s.width, 3), 114, np.uint8))
+        samples.append(s.replace(image=name, source="gray", sha256=sha256_file(gray / name), annotation=None))
     crushed = tmp_path / "crushed.jsonl"
-    Manifest(m.name, m.classes, [*m.sources, Source("dark", str(dark), "yolo")], samples).write(crushed)
+    Manifest(m.name, m.classes, [*m.sources, Source("gray", str(gray), "yolo")], samples).write(crushed)
     out = tmp_path / "exp"
     rc = main(["export", "int8", str(run), "--manifest", str(crushed), "-o", str(out), "--imgsz", str(imgsz),
                "--rknn-python", str(rknn_py), "--ort-keep-float", "none", "--rknn-keep-float", "none"])
     doc = json.loads((out / "export.json").read_text())
     assert rc == 1 and not doc["gate"]["passed"], doc["results"]
-    assert len(doc["gate"]["failures"]) == 1 and doc["gate"]["failures"][0].startswith("ONNX INT8")
+    assert any(f.startswith("ONNX INT8") for f in doc["gate"]["failures"])
+    assert all(f.startswith(("ONNX INT8", "RKNN INT8")) for f in doc["gate"]["failures"])
     ort = next(r for r in doc["results"] if r["backend"].startswith("ONNX INT8"))
     assert ort["d_mAP50"] < -10 and ort["d_mAP50_ci"][1] < 0
