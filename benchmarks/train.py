@@ -8,11 +8,11 @@
 
 Rows per model: the reference (or, without --reference-python, its stored figure with date and CPU), then dsops
 through the real trainer (dsops.train.trainer.train) once per --precision, then once per --variant (TrainConfig
-overrides, at the first precision). Columns: train img/s in steady state (median of the epochs after the first:
-oneDNN primitives built, any compile done, workers warm; images through forward + loss + backward + step, loader
-included), wall time of the whole schedule incl. per-epoch validation, val mAP50 / mAP50-95 of the last epoch's
-EMA under dsops' evaluator (letterbox, NMS conf 0.001 / IoU 0.7, COCO protocol: for the reference, its own
-predictions on the val images, scored here), and for the reference row its own val mAP beside.
+overrides, at the first precision), each in a fresh process. Columns: train img/s in steady state (median of the
+epochs after the first: oneDNN primitives built, any compile done, workers warm; images through forward + loss +
+backward + step, loader included), wall time of the whole schedule incl. per-epoch validation, val mAP50 / mAP50-95
+of the last epoch's EMA under dsops' evaluator (letterbox, NMS conf 0.001 / IoU 0.7, COCO protocol: for the
+reference, its own predictions on the val images, scored here), and for the reference row its own val mAP beside.
 
 The reference side: ``benchmarks/train_reference.py`` under ``--reference-python`` (a scratch venv:
 ``python3 -m venv REF && REF/bin/pip install torch torchvision ultralytics``), on the same images written as an
@@ -32,10 +32,13 @@ Data: DroneNet's normalized labels (subset generalization), the first --images s
 from __future__ import annotations
 
 import argparse
+import concurrent.futures
 import contextlib
 import json
+import multiprocessing
 import os
 import platform
+import resource
 import shutil
 import statistics
 import subprocess
@@ -114,7 +117,16 @@ def dsops_row(args, model: str, manifest: Path, run: Path, precision: str, varia
             "threads": execution["threads"], "workers": execution["workers"], "cache": execution["cache"],
             "img_s": steady(per_epoch), "img_s_per_epoch": per_epoch, "wall_s": round(wall, 1),
             "mAP50": s["final"].get("mAP50"), "mAP50_95": s["final"].get("mAP50_95"), "ultralytics_val": None,
-            "load": [round(load0, 2), round(os.getloadavg()[0], 2)]}
+            "load": [round(load0, 2), round(os.getloadavg()[0], 2)], "allocator": execution.get("allocator"),
+            # this row's own peak: each row runs in a fresh process (in_fresh_process)
+            "max_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)}
+
+
+def in_fresh_process(fn, *args):
+    """``fn(*args)`` in a spawned process of its own: no row inherits another's heap, malloc settings, oneDNN
+    primitive cache or thread pools (the allocator=system row would otherwise reuse the memory earlier rows kept)."""
+    with concurrent.futures.ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as pool:
+        return pool.submit(fn, *args).result()
 
 
 def reference_row(args, model: str, manifest_path: Path, work: Path) -> dict:
@@ -175,7 +187,9 @@ def reference_row(args, model: str, manifest_path: Path, work: Path) -> dict:
             "versions": r["versions"], "threads": r["threads"], "workers": r["workers"], "img_s": steady(per_epoch),
             "img_s_per_epoch": per_epoch, "wall_s": r["wall_s"], "total_s": r["total_s"], "mAP50": ours["mAP50"],
             "mAP50_95": ours["mAP50_95"], "ultralytics_val": r["ultralytics_val"], "predict_s": r["predict_s"],
-            "load": [round(load0, 2), round(os.getloadavg()[0], 2)]}
+            "load": [round(load0, 2), round(os.getloadavg()[0], 2)], "allocator": execution.get("allocator"),
+            # this row's own peak: each row runs in a fresh process (in_fresh_process)
+            "max_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)}
 
 
 def _f(x, fmt: str) -> str:
@@ -289,7 +303,7 @@ def main() -> None:
                     print(f"{model}, {line(rows[-1])}", flush=True)
                 run = work / f"dsops-{model}-{i}"
                 shutil.rmtree(run, ignore_errors=True)  # a kept --work folder from an earlier run
-                rows.append(dsops_row(args, model, manifest, run, precision, variant))
+                rows.append(in_fresh_process(dsops_row, args, model, manifest, run, precision, variant))
                 save()
             print(f"{model}, {line(rows[-1])}", flush=True)
     print("\n" + table(rows))

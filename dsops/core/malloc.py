@@ -60,7 +60,7 @@ def why_not(mode: str, environ: dict | None = None) -> str | None:
         return "the C library is not glibc"
     if _address(ctypes.CDLL(None).malloc) != _address(libc.malloc):
         preload = env.get("LD_PRELOAD")
-        return "malloc is not glibc's" + (f" (LD_PRELOAD={preload})" if preload else " (another allocator is linked in)")
+        return "malloc is not glibc's" + (f" (LD_PRELOAD={preload})" if preload else " (another one is linked in)")
     return None
 
 

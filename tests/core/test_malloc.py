@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 
@@ -50,3 +51,26 @@ def test_malloc_is_left_alone_where_the_user_chose():
     assert malloc.keep_freed_memory("system") == {"retain_freed": False, "reason": "allocator: system (config)"}
     with pytest.raises(ValueError, match="allocator must be one of"):
         malloc.keep_freed_memory("jemalloc")
+
+
+SHIM = """#include <stddef.h>
+void *__libc_malloc(size_t); void __libc_free(void *); void *__libc_calloc(size_t, size_t);
+void *__libc_realloc(void *, size_t);
+void *malloc(size_t n) { return __libc_malloc(n); }
+void free(void *p) { __libc_free(p); }
+void *calloc(size_t n, size_t m) { return __libc_calloc(n, m); }
+void *realloc(void *p, size_t n) { return __libc_realloc(p, n); }
+"""
+
+
+@pytest.mark.skipif(shutil.which("gcc") is None or malloc.why_not("auto", environ={}) is not None,
+                    reason="needs gcc and glibc")
+def test_a_preloaded_malloc_is_left_alone(tmp_path):
+    # the smallest malloc of another library (jemalloc and tcmalloc interpose the same way)
+    (tmp_path / "shim.c").write_text(SHIM)
+    subprocess.run(["gcc", "-shared", "-fPIC", "-o", str(tmp_path / "libshim.so"), str(tmp_path / "shim.c")],
+                   check=True)
+    code = "from dsops.core import malloc; print(malloc.why_not('auto'))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                         env={**os.environ, "LD_PRELOAD": str(tmp_path / "libshim.so")}).stdout
+    assert out.strip() == f"malloc is not glibc's (LD_PRELOAD={tmp_path / 'libshim.so'})"

@@ -142,7 +142,20 @@ def test_cache_auto_caches_and_trains_exactly_as_without(synth_manifest, tmp_pat
     assert auto["cache"] is True and auto["cache_mb"] == round(16 * 64 * 48 * 3 / MB, 1)
     assert off["cache"] is False and off["cache_mb"] == 0
     assert "cache: auto, on: 0 MB of resized images fit in 25% of the" in (tmp_path / "auto" / "train.log").read_text()
-    a, b = (read_checkpoint(tmp_path / r / "last.pt") for r in ("auto", "off"))
+    assert_same_weights(tmp_path / "auto", tmp_path / "off")
+
+
+def test_the_allocator_setting_changes_nothing_that_is_learnt(synth_manifest, tmp_path):
+    train(TrainConfig(**{**TINY, "plots": False, "allocator": "system"}), synth_manifest, tmp_path / "system",
+          progress=False)
+    train(TrainConfig(**{**TINY, "plots": False}), synth_manifest, tmp_path / "auto", progress=False)
+    system = json.loads((tmp_path / "system" / "run.json").read_text())["execution"]["allocator"]
+    assert system == {"retain_freed": False, "reason": "allocator: system (config)"}
+    assert_same_weights(tmp_path / "auto", tmp_path / "system")
+
+
+def assert_same_weights(run_a, run_b):
+    a, b = (read_checkpoint(r / "last.pt") for r in (run_a, run_b))
     for key in ("train_model", "model"):
         for name, t in a[key].items():
-            assert torch.equal(t, b[key][name]), f"{key}.{name} differs with the cache"
+            assert torch.equal(t, b[key][name]), f"{key}.{name} differs between {run_a.name} and {run_b.name}"
