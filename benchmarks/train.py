@@ -187,9 +187,7 @@ def reference_row(args, model: str, manifest_path: Path, work: Path) -> dict:
             "versions": r["versions"], "threads": r["threads"], "workers": r["workers"], "img_s": steady(per_epoch),
             "img_s_per_epoch": per_epoch, "wall_s": r["wall_s"], "total_s": r["total_s"], "mAP50": ours["mAP50"],
             "mAP50_95": ours["mAP50_95"], "ultralytics_val": r["ultralytics_val"], "predict_s": r["predict_s"],
-            "load": [round(load0, 2), round(os.getloadavg()[0], 2)], "allocator": execution.get("allocator"),
-            # this row's own peak: each row runs in a fresh process (in_fresh_process)
-            "max_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)}
+            "load": [round(load0, 2), round(os.getloadavg()[0], 2)]}
 
 
 def _f(x, fmt: str) -> str:
