@@ -19,8 +19,8 @@ The reference side: ``benchmarks/train_reference.py`` under ``--reference-python
 Ultralytics dataset (``dsops convert --to ultralytics --images symlink``), from scratch from a model YAML
 (adg-yolo: ``reference_yaml``, what ``dsops model yaml`` writes; Ultralytics' own models: its own YAML), offline
 (see that script). Threads: both sides get --threads (default: all cores of this process); Ultralytics left to
-itself takes min(8, cores - 1) and, on the CPU, no loader workers (it forces workers=0 there; dsops keeps
---workers). ``--reference-threads 0`` leaves it its own choice.
+itself takes min(8, cores - 1) and, on the CPU, no loader workers (it forces workers=0 there; dsops' auto does
+the same, --workers N sets dsops'). ``--reference-threads 0`` leaves it its own choice.
 
 --fast keeps the old throughput check: 2 epochs, mosaic on (close_mosaic 0), no validation on the dsops side,
 deterministic off; img/s only (Ultralytics still validates after its last epoch: it always does; its img/s leaves
@@ -235,7 +235,9 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=None, help="torch threads, both sides (default: all cores)")
     ap.add_argument("--reference-threads", type=int, default=None,
                     help="the reference's threads if not --threads; 0: Ultralytics' own choice")
-    ap.add_argument("--workers", type=int, default=2, help="dsops loader workers (Ultralytics uses none on CPU)")
+    ap.add_argument("--workers", type=int, default=None,
+                    help="dsops loader workers (default: the trainer's auto, none on the CPU; Ultralytics too uses "
+                         "none on the CPU)")
     ap.add_argument("--cache", action=argparse.BooleanOptionalAction, default=None,
                     help="decoded images in RAM on both sides, or on neither (default: each side's own default: "
                          "dsops auto, which caches what fits in a quarter of the free memory; Ultralytics off)")
@@ -264,7 +266,7 @@ def main() -> None:
     print(f"DroneNet {args.images} train / {args.val_images} val, imgsz {args.imgsz}, batch {args.batch}, "
           f"{args.epochs} epochs{' (fast: no validation)' if args.fast else ''}, seed {args.seed}, "
           f"{args.optimizer} lr0 {args.lr0}, close_mosaic {args.close_mosaic}, threads {args.threads or 'all'}, "
-          f"dsops workers {args.workers}, cache {'auto' if args.cache is None else ('on' if args.cache else 'off')}"
+          f"dsops workers {'auto' if args.workers is None else args.workers}, cache {'auto' if args.cache is None else ('on' if args.cache else 'off')}"
           f"{', compiled' if args.compile else ''}",
           flush=True)
     rows = []

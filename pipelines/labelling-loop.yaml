@@ -77,7 +77,6 @@ stages:
       close_mosaic: 5
       warmup_epochs: 2
       val_interval: 10
-      workers: 1
       seed: 0
     outputs:
       run: train/run

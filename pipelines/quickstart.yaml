@@ -88,7 +88,6 @@ stages:
       close_mosaic: 3
       warmup_epochs: 1
       val_interval: 5
-      workers: 1
       seed: 0
     outputs:
       run: train/run

@@ -103,7 +103,6 @@ stages:
       close_mosaic: 3
       warmup_epochs: 1
       val_interval: 2
-      workers: 1
       threads: 2
       precision: auto          # the recipe: bf16 (measured on AMX); auto = bf16 there, fp32 without AMX
       cache: true              # 2400 frames at 640x360 in RAM: 1.3 GB

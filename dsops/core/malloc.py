@@ -3,11 +3,10 @@ reuses those pages instead of faulting in fresh ones.
 
 A CPU forward + backward allocates and frees a few hundred MB of activations every step. glibc serves each large
 block with its own ``mmap`` and unmaps it on ``free``, and trims the heap's top as soon as 128 KiB lie free there,
-so every step asks the kernel for the same memory again: ~60 000 page faults a step, each page zeroed, about a
-sixth of the step (ADG-YOLO, batch 16, 320 px, 2-core AMD EPYC; ``benchmarks/train_kernels.py --allocator
-system`` counts them). With mmap off
-and the trim threshold at its maximum, a step after the first faults ~700 times. The same reason makes PyTorch's
-CPU tuning guides preload jemalloc or tcmalloc; this needs no library, only ``mallopt``.
+so every step asks the kernel for the same memory again: 89 621 page faults in one forward + backward of ADG-YOLO
+(batch 16, 320 px, 2-core AMD EPYC), each page zeroed: 936 ms against 767 ms with mmap off and the trim threshold
+at its maximum, where the same step faults 11 times (``benchmarks/train_kernels.py [--allocator system]``). The same
+reason makes PyTorch's CPU tuning guides preload jemalloc or tcmalloc; this needs no library, only ``mallopt``.
 """
 from __future__ import annotations
 

@@ -58,7 +58,8 @@ class TrainConfig:
     device: str = "auto"               # "auto" | "cpu" | "cuda" | "cuda:N"
     precision: str = "auto"            # one of PRECISIONS; auto: fp16 AMP on CUDA, bf16 on AMX CPUs
     channels_last: bool | None = None  # None: on with bf16/fp16; fp32 on the CPU: the layout a probe measures faster
-    workers: int = 2
+    workers: int | None = None         # loader processes; None (auto): 0 on the CPU (the network's threads own every
+                                       # core: a worker only takes time from them), 2 on CUDA
     threads: int | None = None         # torch intra-op threads (None: all cores of this process)
     seed: int = 0
     deterministic: bool | None = None  # None: true on the CPU (exact resume), false on CUDA (cudnn.benchmark)

@@ -46,6 +46,7 @@ from dsops.train.record import read_results, write_results
 CACHE_RAM_SHARE = 0.25    # cache: auto keeps the decoded images in RAM when they fit in this share of the free memory
                           # (the rest: the network, validation, the loader's prefetched batches, the user's other work)
 SYNC_BN_BELOW = 8         # per-GPU batch under which BatchNorm statistics get noisy enough to hurt (sync_bn: auto)
+CUDA_WORKERS = 2          # workers: auto on a GPU (the loader runs on host cores the network does not use)
 REPORT_EVERY_S = 1.0      # the progress text reads the device at most this often
 CHECK_EVERY = 50          # steps between finite-loss checks: a device read (+ under DDP an all-reduce), same step
                           # on every rank, so all of them stop together instead of some waiting for the others
@@ -68,6 +69,17 @@ def resolve_sync_bn(sync_bn: bool | None, local_batch: int, world: int) -> tuple
                        f"{local_batch} images; below {SYNC_BN_BELOW} the statistics get noisy (set sync_bn: true, "
                        f"or leave it unset for auto)")
     return bool(sync_bn), None
+
+
+def resolve_workers(workers: int | None, device: torch.device) -> tuple[int, str | None]:
+    """-> (loader worker processes, a log line or None). None (auto): none on the CPU, where torch's threads already
+    take every core, so a worker's image work only preempts them (2-core AMD EPYC, DroneNet 400 images at 320 px:
+    cached 16.8 img/s with none against 14.0 with 2; README); CUDA_WORKERS on a GPU, whose host cores are free."""
+    if workers is not None:
+        return workers, None
+    if device.type == "cpu":
+        return 0, "workers: auto, 0 on the CPU (images are prepared between steps; workers: N overrides)"
+    return CUDA_WORKERS, None
 
 
 def resolve_cache(cache: bool | None, need: int, copies: int, available: int | None) -> tuple[bool, str | None]:
@@ -190,7 +202,10 @@ class Trainer:
         # Loader workers forked from this process share its cache; other start methods pickle a copy into each.
         # (Asked without fixing the start method as a side effect: the user may still set it.)
         start = multiprocessing.get_start_method(allow_none=True) or multiprocessing.get_all_start_methods()[0]
-        copies = self.dist.local_world * (1 + (cfg.workers if start != "fork" else 0))
+        self.workers, note = resolve_workers(cfg.workers, self.device)
+        if note:
+            self.notes.append(note)
+        copies = self.dist.local_world * (1 + (self.workers if start != "fork" else 0))
         cache, note = resolve_cache(cfg.cache, decoded_bytes(train, cfg.imgsz), copies, available_memory())
         if note:
             self.notes.append(note)
@@ -204,7 +219,7 @@ class Trainer:
                               f"processes on this node ({self.dist.local_world * self.cache_bytes / 2 ** 30:.1f} GB)")
         self.local_batch = cfg.batch // self.dist.world
         # compile: a batch of another size would trigger a second (minutes-long) compilation, so drop the ragged one
-        self.loader = build_loader(self.train_set, batch=self.local_batch, workers=cfg.workers, shuffle=True,
+        self.loader = build_loader(self.train_set, batch=self.local_batch, workers=self.workers, shuffle=True,
                                    seed=cfg.seed, rank=self.dist.rank, world=self.dist.world, drop_last=cfg.compile,
                                    pin_memory=self.device.type == "cuda")
 
@@ -485,7 +500,7 @@ class Trainer:
                           "precision": self.precision, "channels_last": self.channels_last,
                           "channels_last_probe": self.layout_probe,
                           "threads": torch.get_num_threads(), "world_size": self.dist.world,
-                          "workers": self.cfg.workers, "accumulate": self.accumulate, "compile": self.cfg.compile,
+                          "workers": self.workers, "accumulate": self.accumulate, "compile": self.cfg.compile,
                           "allocator": self.allocator, "cache": self.train_set.cached,
                           "cache_mb": round(self.cache_bytes / 2 ** 20, 1),
                           "deterministic": self.deterministic, "sync_bn": self.sync_bn},

@@ -16,7 +16,6 @@ max_train_images: 400
 val_interval: 5
 close_mosaic: 5
 warmup_epochs: 2
-workers: 1
 threads: 2
 precision: bf16
 cache: true

@@ -28,7 +28,6 @@ lrf: 0.04              # linear decay to 4e-4: the low-lr tail is where box prec
 close_mosaic: 3
 warmup_epochs: 1
 val_interval: 2
-workers: 1
 threads: 2
 precision: bf16
 cache: true            # 2400 frames at 640x360: 1.3 GB

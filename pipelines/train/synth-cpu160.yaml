@@ -8,7 +8,6 @@ nbs: 16
 close_mosaic: 5
 warmup_epochs: 2
 val_interval: 5
-workers: 1
 threads: 1
 precision: bf16
 seed: 0

@@ -15,7 +15,7 @@ from dsops.models.checkpoint import read_checkpoint
 from dsops.train import layout
 from dsops.train.config import TrainConfig
 from dsops.train.optim import AUTO_SGD_ABOVE_STEPS, resolve_optimizer
-from dsops.train.trainer import Trainer, resolve_cache, train
+from dsops.train.trainer import CUDA_WORKERS, Trainer, resolve_cache, resolve_workers, train
 
 TINY = dict(model="yolo11n", imgsz=64, epochs=2, batch=8, nbs=8, workers=0, threads=1, warmup_epochs=0.5,
             close_mosaic=1, precision="fp32", deterministic=True, seed=3)
@@ -110,6 +110,13 @@ def test_run_records_cpu_layout_and_optimizer_choice(synth_manifest, tmp_path):
     assert resumed.optim.to_dict() == record["optimizer"] and resumed.channels_last == ex["channels_last"]
     assert isinstance(resumed.optimizer, torch.optim.AdamW)
     assert resumed.optimizer.param_groups[0]["initial_lr"] == 0.00125 and resumed.layout_probe is None
+
+
+def test_workers_auto_leaves_the_cpu_cores_to_the_network():
+    assert resolve_workers(None, torch.device("cpu")) == (
+        0, "workers: auto, 0 on the CPU (images are prepared between steps; workers: N overrides)")
+    assert resolve_workers(None, torch.device("cuda")) == (CUDA_WORKERS, None)
+    assert resolve_workers(3, torch.device("cpu")) == (3, None)
 
 
 MB, GB = 2 ** 20, 2 ** 30
