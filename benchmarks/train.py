@@ -54,10 +54,11 @@ REFERENCE_SCRIPT = Path(__file__).resolve().with_name("train_reference.py")
 # The last full comparison on a CPU without AMX (issue 15; benchmarks/results/train-vs-ultralytics-amd-epyc-e10.json),
 # shown when no reference interpreter is given. Both sides on all cores, as the benchmark runs them by default.
 STORED_REFERENCE = {
-    "adg-yolo": {"row": "Ultralytics (stored; 2 threads, 0 workers)", "date": "2026-12-23",
+    # 2026-12-23 on the same kind of machine: 10.64 img/s, 445.5 s, the same mAPs (the machines' day-to-day spread)
+    "adg-yolo": {"row": "Ultralytics (stored; 2 threads, 0 workers)", "date": "2026-12-24",
                  "cpu": "AMD EPYC (Zen 3), 2 cores; avx2, no avx512f, no amx_bf16",
                  "versions": {"ultralytics": "8.4.190", "torch": "2.14.1"},
-                 "threads": 2, "workers": 0, "img_s": 10.64, "wall_s": 445.5, "mAP50": 0.212, "mAP50_95": 0.066,
+                 "threads": 2, "workers": 0, "img_s": 12.73, "wall_s": 359.0, "mAP50": 0.212, "mAP50_95": 0.066,
                  "ultralytics_val": {"mAP50": 0.195, "mAP50_95": 0.053},
                  "schedule": "DroneNet 400 / 100, imgsz 320, batch 16, 10 epochs, SGD lr0 0.01, seed 0"},
 }

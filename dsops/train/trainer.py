@@ -86,7 +86,7 @@ def resolve_cache(cache: bool | None, need: int, copies: int, available: int | N
     """-> (keep the decoded training images in RAM, a log line or None). None (auto): on when ``copies`` of the
     ``need`` bytes fit in CACHE_RAM_SHARE of the ``available`` memory. The cache holds exactly what decoding gives,
     so either way the run computes the same numbers; it only saves the decode of every image each epoch (on 2 CPU
-    cores, DroneNet at 320 px: 209 -> 65 ms of loader work per batch of 16; training 12.3 -> 13.1 img/s; README)."""
+    cores, DroneNet at 320 px: 209 -> 65 ms of loader work per batch of 16; training 14.2 -> 16.8 img/s; README)."""
     size = f"{need / 2 ** 20:.0f} MB of resized images" + (f" x {copies} copies" if copies > 1 else "")
     if cache is not None:
         if cache and available is not None and need * copies > available:
