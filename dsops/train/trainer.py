@@ -21,10 +21,10 @@ from torch import nn
 from dsops.augment import build_compose, load_pipeline
 from dsops.augment.pipeline import serialize
 from dsops.core.cpus import available_memory, cpu_info, describe_cpu, usable_cores
-from dsops.core.malloc import keep_freed_memory, restore_defaults
 from dsops.core.device import autocast, resolve_device, resolve_precision
 from dsops.core.errors import DataError, UsageError
 from dsops.core.io import atomic_write_json, atomic_write_text, jsonable
+from dsops.core.malloc import keep_freed_memory, restore_defaults
 from dsops.core.manifest import Manifest
 from dsops.core.progress import progress_bar
 from dsops.data import DetectionDataset, build_loader
