@@ -74,7 +74,7 @@ stages:
 
   train:
     kind: train
-    description: ADG-YOLO on the split's train part, validated on val each 5 epochs; bf16 on AMX CPUs, else fp32
+    description: ADG-YOLO on the split's train part, validated on val each 5 epochs; bf16 on CPUs with AMX / AVX512_BF16, else fp32
     inputs:
       manifest: split.manifest
     params:                    # schemas/train-config.schema.json (defaults: the paper's recipe)

@@ -19,10 +19,10 @@
 # commands and the recipe file's settings, and (shrunk to 24 small images) that its data stages write the same
 # manifest and split versions as those commands.
 #
-# precision: auto, where the recipe says bf16. auto is bf16 on CPUs with AMX (so on the measured machine it
-# trains exactly as the table's detector did) and fp32 elsewhere (bf16 without AMX is emulated and slow). On a CPU
-# without AMX the detector is therefore trained in fp32: same data, split, recipe and seed, but not the measured
-# model; its ranging figures came out worse (above), and training takes longer. The recipe's `deterministic:
+# precision: auto, where the recipe says bf16. auto is bf16 on CPUs with bf16 in hardware (AMX, AVX512_BF16; so
+# on the measured machine it trains exactly as the table's detector did) and fp32 elsewhere (bf16 emulated with
+# AVX2 is slow). On an AVX2-only CPU the detector is therefore trained in fp32: same data, split, recipe and seed,
+# but not the measured model; its ranging figures came out worse (above), and training takes longer. The recipe's `deterministic:
 # false` and `compile: true` mean no run reproduces the table bit for bit, on any machine. range_eval's inference
 # is fp32 either way (as when the table was measured).
 name: ranging
@@ -104,7 +104,7 @@ stages:
       warmup_epochs: 1
       val_interval: 2
       threads: 2
-      precision: auto          # the recipe: bf16 (measured on AMX); auto = bf16 there, fp32 without AMX
+      precision: auto          # the recipe: bf16 (measured on AMX); auto = bf16 there, fp32 without bf16 hardware
       cache: true              # 2400 frames at 640x360 in RAM: 1.3 GB
       compile: true
       deterministic: false

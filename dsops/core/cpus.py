@@ -9,8 +9,10 @@ from functools import lru_cache
 from pathlib import Path
 
 # /proc/cpuinfo flags that change what is fast: AMX runs bf16 matrix work ~8x faster than fp32 (Sapphire Rapids),
-# AVX-512 and AVX2 set the width of oneDNN's fp32 kernels.
+# AVX512_BF16's dot-product instructions run it natively too (AMD EPYC Zen 5: a training step 1.3x fp32's), AVX-512
+# and AVX2 set the width of oneDNN's fp32 kernels.
 ISA_FLAGS = ("amx_bf16", "avx512_bf16", "avx512f", "avx2")
+NATIVE_BF16 = ("amx_bf16", "avx512_bf16")
 
 
 def usable_cores() -> int:
@@ -20,8 +22,8 @@ def usable_cores() -> int:
 
 @lru_cache(maxsize=1)
 def cpu_info() -> dict:
-    """{"model": "AMD EPYC 7B13", "isa": ["avx2"], "cores": 2}: this machine's CPU (Linux /proc/cpuinfo; elsewhere
-    the platform's processor string and no flags)."""
+    """{"model": "AMD EPYC 7B13", "family": 25, "model_number": 1, "isa": ["avx2"], "cores": 2}: this machine's CPU
+    (Linux /proc/cpuinfo; elsewhere the platform's processor string, no numbers and no flags)."""
     try:
         text = Path("/proc/cpuinfo").read_text()
     except OSError:
@@ -30,17 +32,21 @@ def cpu_info() -> dict:
 
 
 def parse_cpuinfo(text: str, fallback_model: str = "unknown CPU") -> dict:
-    """The first processor's model name and which of ISA_FLAGS it has (all cores of a machine share both)."""
-    model, flags = fallback_model, set()
+    """The first processor's model name, family and model numbers, and which of ISA_FLAGS it has (all cores of a
+    machine share them). The numbers tell CPUs apart that a virtual machine names alike: "AMD EPYC" has been a Zen 3
+    (family 25, model 1: AVX2) and a Zen 5 (family 26, model 2: AVX-512 with bf16) on this project's machines."""
+    model, numbers, flags = fallback_model, {"family": None, "model_number": None}, set()
     for line in text.splitlines():
         key, _, value = line.partition(":")
-        key = key.strip()
-        if key == "model name" and value.strip():
-            model = value.strip()
+        key, value = key.strip(), value.strip()
+        if key == "model name" and value:
+            model = value
+        elif key in ("cpu family", "model") and value.isdigit():
+            numbers["family" if key == "cpu family" else "model_number"] = int(value)
         elif key == "flags":
             flags = set(value.split())
             break
-    return {"model": model, "isa": [f for f in ISA_FLAGS if f in flags], "cores": usable_cores()}
+    return {"model": model, **numbers, "isa": [f for f in ISA_FLAGS if f in flags], "cores": usable_cores()}
 
 
 def available_memory() -> int | None:
@@ -58,14 +64,19 @@ def available_memory() -> int | None:
         return None
 
 
-def cpu_has_amx() -> bool:
-    return "amx_bf16" in cpu_info()["isa"]
+def cpu_has_native_bf16() -> bool:
+    """bf16 matrix instructions in hardware (AMX or AVX512_BF16), so oneDNN's bf16 kernels beat its fp32 ones;
+    without them bf16 is emulated and several times slower than fp32."""
+    return any(f in cpu_info()["isa"] for f in NATIVE_BF16)
 
 
 def describe_cpu(info: dict | None = None) -> str:
-    """'AMD EPYC 7B13 (2 cores; avx2, no avx512f, no amx_bf16)': the one line a log names the CPU with."""
+    """'AMD EPYC 7B13 (family 25 model 1, 2 cores; avx2, no avx512f, no avx512_bf16, no amx_bf16)': the one line a
+    log names the CPU with."""
     info = info or cpu_info()
     have = set(info["isa"])
-    isa = ", ".join([f for f in ("avx2", "avx512f", "amx_bf16") if f in have]
-                    + [f"no {f}" for f in ("avx512f", "amx_bf16") if f not in have])
-    return f"{info['model']} ({info['cores']} cores; {isa})"
+    shown = ("avx2", "avx512f", "avx512_bf16", "amx_bf16")
+    isa = ", ".join([f for f in shown if f in have] + [f"no {f}" for f in shown[1:] if f not in have])
+    numbers = (f"family {info['family']} model {info['model_number']}, "
+               if info.get("family") is not None and info.get("model_number") is not None else "")
+    return f"{info['model']} ({numbers}{info['cores']} cores; {isa})"

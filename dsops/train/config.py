@@ -56,7 +56,8 @@ class TrainConfig:
     ema_tau: float = 2000.0
     # execution
     device: str = "auto"               # "auto" | "cpu" | "cuda" | "cuda:N"
-    precision: str = "auto"            # one of PRECISIONS; auto: fp16 AMP on CUDA, bf16 on AMX CPUs
+    precision: str = "auto"            # one of PRECISIONS; auto: bf16 (fp16 AMP before Ampere) on CUDA; on the CPU
+                                       # bf16 with AMX or AVX512_BF16, else fp32
     channels_last: bool | None = None  # None: on with bf16/fp16; fp32 on the CPU: the layout a probe measures faster
     workers: int | None = None         # loader processes; None (auto): 0 on the CPU (the network's threads own every
                                        # core: a worker only takes time from them), 2 on CUDA

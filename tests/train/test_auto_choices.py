@@ -39,14 +39,34 @@ def test_auto_takes_adamw_for_short_runs_and_the_papers_sgd_for_its_schedule():
 
 
 def test_cpuinfo_names_the_model_and_the_isa_that_decides_speed():
-    text = ("processor\t: 0\nmodel name\t: AMD EPYC 7B13 64-Core Processor\nflags\t\t: fpu sse avx avx2 fma\n\n"
-            "processor\t: 1\nmodel name\t: AMD EPYC 7B13 64-Core Processor\nflags\t\t: fpu sse avx avx2 fma\n")
-    info = parse_cpuinfo(text)
-    assert info["model"] == "AMD EPYC 7B13 64-Core Processor" and info["isa"] == ["avx2"]
-    assert describe_cpu(info).endswith("avx2, no avx512f, no amx_bf16)")
+    zen3 = ("processor\t: 0\ncpu family\t: 25\nmodel\t\t: 1\nmodel name\t: AMD EPYC 7B13 64-Core Processor\n"
+            "flags\t\t: fpu sse avx avx2 fma\n\n"
+            "processor\t: 1\ncpu family\t: 25\nmodel\t\t: 1\nmodel name\t: AMD EPYC 7B13 64-Core Processor\n"
+            "flags\t\t: fpu sse avx avx2 fma\n")
+    info = parse_cpuinfo(zen3)
+    assert (info["model"], info["family"], info["model_number"], info["isa"]) == (
+        "AMD EPYC 7B13 64-Core Processor", 25, 1, ["avx2"])
+    assert describe_cpu(info) == (f"AMD EPYC 7B13 64-Core Processor (family 25 model 1, {info['cores']} cores; "
+                                  "avx2, no avx512f, no avx512_bf16, no amx_bf16)")
+    # a VM may name two generations alike: the numbers and the flags tell them apart
+    zen5 = parse_cpuinfo("cpu family : 26\nmodel : 2\nmodel name : AMD EPYC\nflags : avx2 avx512f avx512_bf16\n")
+    assert (zen5["family"], zen5["model_number"], zen5["isa"]) == (26, 2, ["avx512_bf16", "avx512f", "avx2"])
+    assert describe_cpu(zen5).endswith("avx2, avx512f, avx512_bf16, no amx_bf16)")
     spr = parse_cpuinfo("model name : Intel(R) Xeon(R) Platinum 8481C\nflags : avx2 avx512f avx512_bf16 amx_bf16\n")
-    assert spr["isa"] == ["amx_bf16", "avx512_bf16", "avx512f", "avx2"]
-    assert "no " not in describe_cpu(spr)
+    assert spr["isa"] == ["amx_bf16", "avx512_bf16", "avx512f", "avx2"] and spr["family"] is None
+    assert "no " not in describe_cpu(spr) and "family" not in describe_cpu(spr)
+
+
+@pytest.mark.parametrize("isa, expected", [(["avx2"], "fp32"), (["avx512f", "avx2"], "fp32"),
+                                           (["avx512_bf16", "avx512f", "avx2"], "bf16"),
+                                           (["amx_bf16", "avx512_bf16", "avx512f", "avx2"], "bf16")])
+def test_auto_precision_on_the_cpu_is_bf16_where_the_hardware_has_it(monkeypatch, isa, expected):
+    from dsops.core import cpus, device
+
+    monkeypatch.setattr(cpus, "cpu_info", lambda: {"model": "test CPU", "isa": isa, "cores": 2})
+    assert device.resolve_precision("auto", torch.device("cpu")) == expected
+    assert device.resolve_precision("fp32", torch.device("cpu")) == "fp32"          # asked for: taken as given
+    assert device.resolve_precision("auto", torch.device("cpu"), recorded="fp32") == "fp32"  # a resume keeps its own
 
 
 def test_layout_setting_precedence():

@@ -58,7 +58,7 @@ def test_precision_auto_picks_fp16_before_ampere_and_asks_the_training_gpu(monke
     assert asked == [1, 0]
     # a resumed run keeps what it trained in where the device can run it; fp16 recorded on a CPU cannot be
     assert DV.resolve_precision("auto", torch.device("cuda", 1), recorded="bf16") == "bf16"
-    monkeypatch.setattr(DV, "cpu_has_amx", lambda: False)
+    monkeypatch.setattr(DV, "cpu_has_native_bf16", lambda: False)
     assert DV.resolve_precision("auto", torch.device("cpu"), recorded="fp16") == "fp32"
     assert DV.resolve_precision("fp16", torch.device("cuda", 1), recorded="bf16") == "fp16"  # explicit wins
 
@@ -157,7 +157,7 @@ def test_threads_divide_the_cores_by_the_processes_of_this_node(monkeypatch):
 # 6. resume: fewer GPUs, a disabled scaler's empty state, the recorded precision -------------------------------------
 def test_resume_restores_cuda_rng_states_onto_fewer_gpus_and_keeps_the_precision(synth_manifest, tmp_path,
                                                                                   monkeypatch):
-    monkeypatch.setattr(DV, "cpu_has_amx", lambda: True)
+    monkeypatch.setattr(DV, "cpu_has_native_bf16", lambda: True)
     run = tmp_path / "run"
     train(TrainConfig(**{**CPU, "precision": "auto", "epochs": 2}), synth_manifest, run, progress=False)
     ckpt = read_checkpoint(run / "last.pt")
@@ -169,7 +169,7 @@ def test_resume_restores_cuda_rng_states_onto_fewer_gpus_and_keeps_the_precision
 
     Trainer(TrainConfig(), synth_manifest, run, resume=True, progress=False)  # none visible: the states are kept
 
-    monkeypatch.setattr(DV, "cpu_has_amx", lambda: False)  # auto alone would now pick fp32
+    monkeypatch.setattr(DV, "cpu_has_native_bf16", lambda: False)  # auto alone would now pick fp32
     monkeypatch.setattr(torch.cuda, "is_available", lambda: True)
     monkeypatch.setattr(torch.cuda, "device_count", lambda: 1)
     restored = []
