@@ -51,17 +51,41 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))  # this checkout's dsops, wherever the interpreter's own install points
 DRONENET = Path(os.environ.get("DSOPS_DRONENET", ROOT.parent / "shared" / "datasets" / "drone-net"))
 REFERENCE_SCRIPT = Path(__file__).resolve().with_name("train_reference.py")
-# The last full comparison on a CPU without AMX (issue 15; benchmarks/results/train-vs-ultralytics-amd-epyc-e10.json),
-# shown when no reference interpreter is given. Both sides on all cores, as the benchmark runs them by default.
+# The last full comparison on each CPU this project's machines have been (issue 15; the results files named),
+# shown when no reference interpreter is given: the one measured on this kind of CPU (family, model number and the
+# ISA flags alike), else the newest, marked as another CPU's. Both sides on all cores, as the benchmark runs them.
+_REFERENCE = {"row": "Ultralytics (stored; 2 threads, 0 workers)", "versions": {"ultralytics": "8.4.190", "torch": "2.14.1"},
+              "threads": 2, "workers": 0,
+              "schedule": "DroneNet 400 / 100, imgsz 320, batch 16, 10 epochs, SGD lr0 0.01, seed 0"}
 STORED_REFERENCE = {
-    # 2026-12-23 on the same kind of machine: 10.64 img/s, 445.5 s, the same mAPs (the machines' day-to-day spread)
-    "adg-yolo": {"row": "Ultralytics (stored; 2 threads, 0 workers)", "date": "2026-12-24",
-                 "cpu": "AMD EPYC (Zen 3), 2 cores; avx2, no avx512f, no amx_bf16",
-                 "versions": {"ultralytics": "8.4.190", "torch": "2.14.1"},
-                 "threads": 2, "workers": 0, "img_s": 12.73, "wall_s": 359.0, "mAP50": 0.212, "mAP50_95": 0.066,
-                 "ultralytics_val": {"mAP50": 0.195, "mAP50_95": 0.053},
-                 "schedule": "DroneNet 400 / 100, imgsz 320, batch 16, 10 epochs, SGD lr0 0.01, seed 0"},
+    "adg-yolo": [
+        # train-vs-ultralytics-amd-epyc-e10.json; 2026-12-23 on the same kind of machine: 10.64 img/s, 445.5 s, the
+        # same mAPs (the machines' day-to-day spread)
+        {**_REFERENCE, "date": "2026-12-24", "cpu": "AMD EPYC (Zen 3), 2 cores; avx2, no avx512f, no amx_bf16",
+         "cpu_id": {"family": 25, "model_number": 1, "isa": ["avx2"]},
+         "img_s": 12.73, "wall_s": 359.0, "mAP50": 0.212, "mAP50_95": 0.066,
+         "ultralytics_val": {"mAP50": 0.195, "mAP50_95": 0.053}},
+        # train-vs-ultralytics-amd-epyc-zen5-e10.json
+        {**_REFERENCE, "date": "2026-12-24",
+         "cpu": "AMD EPYC (Zen 5, family 26 model 2), 2 cores; avx2, avx512f, avx512_bf16, no amx_bf16",
+         "cpu_id": {"family": 26, "model_number": 2, "isa": ["avx512_bf16", "avx512f", "avx2"]},
+         "img_s": 27.8, "wall_s": 165.6, "mAP50": 0.276, "mAP50_95": 0.091,
+         "ultralytics_val": {"mAP50": 0.253, "mAP50_95": 0.074}},
+    ],
 }
+
+
+def stored_reference(model: str, cpu: dict) -> dict | None:
+    """The stored reference row for ``model`` measured on a CPU like ``cpu`` (dsops.core.cpus.cpu_info), else the
+    newest one, its row saying it is another CPU's (its img/s does not compare with this machine's)."""
+    entries = STORED_REFERENCE.get(model)
+    if not entries:
+        return None
+    here = {"family": cpu.get("family"), "model_number": cpu.get("model_number"), "isa": list(cpu.get("isa", []))}
+    same = [e for e in entries if e["cpu_id"] == here]
+    ref = (same or entries)[-1]
+    note = "" if same else "; ANOTHER CPU, not comparable with this one's rows"
+    return {**ref, "model": model, "row": f"{ref['row']}, {ref['date']}, {ref['cpu']}{note}"}
 
 
 def dronenet_manifest(out: Path, n_train: int, n_val: int) -> Path:
@@ -294,8 +318,7 @@ def main() -> None:
                 rows.append(reference_row(args, model, manifest, work))
                 save()
             elif model in STORED_REFERENCE:
-                ref = STORED_REFERENCE[model]
-                rows.append({**ref, "model": model, "row": f"{ref['row']}, {ref['date']}, {ref['cpu']}"})
+                rows.append(stored_reference(model, cpu))
             else:
                 print(f"{model}: no reference row (no --reference-python, no stored figure)", flush=True)
             runs = [(p, {}) for p in args.precision] + [(args.precision[0], v) for v in variants]
