@@ -40,13 +40,39 @@ class _CatDenseGrads(torch.autograd.Function):
         return (None, *(g.contiguous(memory_format=f) for g, f in zip(parts, ctx.formats)))
 
 
+def _eager_autograd(*xs: torch.Tensor) -> bool:
+    """Autograd records this op in eager mode: where the custom backward Functions here apply. Tracing, scripting,
+    ONNX export and torch.compile see the plain op."""
+    return (torch.is_grad_enabled() and any(x.requires_grad for x in xs) and not torch.jit.is_scripting()
+            and not torch.jit.is_tracing() and not torch.compiler.is_compiling())
+
+
 def cat(xs: list[torch.Tensor] | tuple[torch.Tensor, ...], dim: int = 1) -> torch.Tensor:
-    """Concatenate; when autograd records it (training, eager), with dense gradients for the inputs (above).
-    Tracing, scripting, ONNX export and torch.compile see a plain ``torch.cat``."""
-    if (torch.is_grad_enabled() and any(x.requires_grad for x in xs) and not torch.jit.is_scripting()
-            and not torch.jit.is_tracing() and not torch.compiler.is_compiling()):
-        return _CatDenseGrads.apply(dim, *xs)
-    return torch.cat(xs, dim)
+    """Concatenate; when autograd records it (training, eager), with dense gradients for the inputs (above)."""
+    return _CatDenseGrads.apply(dim, *xs) if _eager_autograd(*xs) else torch.cat(xs, dim)
+
+
+class _AvgPool2x2(torch.autograd.Function):
+    """A 2 x 2 stride-1 average pool (ADown's) whose backward is the same pool over the gradient zero-padded by one:
+    input pixel (i, j) gets a quarter of the output gradients at (i-1..i, j-1..j), exactly what the padded pool sums.
+    PyTorch's own avg_pool2d backward is slow in bf16 channels_last: 4.5 ms against 1.6 ms on 16 x 64 x 80 x 80
+    (2-core AMD EPYC Zen 5), a bf16 training step 3 % faster (250 against 258 ms); in fp32 the two are level, so fp32 keeps PyTorch's."""
+
+    @staticmethod
+    def forward(ctx, x: torch.Tensor) -> torch.Tensor:
+        return F.avg_pool2d(x, 2, 1, 0, False, True)
+
+    @staticmethod
+    def backward(ctx, grad: torch.Tensor) -> torch.Tensor:
+        return F.avg_pool2d(grad, 2, 1, 1, False, True)
+
+
+def avg_pool_2x2(x: torch.Tensor) -> torch.Tensor:
+    """(B, C, H, W) -> (B, C, H-1, W-1), the mean of each 2 x 2 window; a faster backward when training in bf16 /
+    fp16 (above)."""
+    if x.dtype != torch.float32 and _eager_autograd(x):
+        return _AvgPool2x2.apply(x)
+    return F.avg_pool2d(x, 2, 1, 0, False, True)
 
 
 def autopad(k: int, p: int | None = None, d: int = 1) -> int:
@@ -214,7 +240,7 @@ class ADown(nn.Module):
         self.cv2 = Conv(c1 // 2, self.c, 1, 1, 0)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        x = F.avg_pool2d(x, 2, 1, 0, False, True)  # (B, c1, H-1, W-1)
+        x = avg_pool_2x2(x)  # (B, c1, H-1, W-1)
         x1, x2 = x.chunk(2, 1)
         x1 = self.cv1(x1)  # (B, c2/2, H/2, W/2)
         x2 = self.cv2(F.max_pool2d(x2, 3, 2, 1))
