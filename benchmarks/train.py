@@ -54,8 +54,8 @@ REFERENCE_SCRIPT = Path(__file__).resolve().with_name("train_reference.py")
 # The last full comparison on each CPU this project's machines have been (issue 15; the results files named),
 # shown when no reference interpreter is given: the one measured on this kind of CPU (family, model number and the
 # ISA flags alike), else the newest, marked as another CPU's. Both sides on all cores, as the benchmark runs them.
-_REFERENCE = {"row": "Ultralytics (stored; 2 threads, 0 workers)", "versions": {"ultralytics": "8.4.190", "torch": "2.14.1"},
-              "threads": 2, "workers": 0,
+_REFERENCE = {"row": "Ultralytics (stored; 2 threads, 0 workers)",
+              "versions": {"ultralytics": "8.4.190", "torch": "2.14.1"}, "threads": 2, "workers": 0,
               "schedule": "DroneNet 400 / 100, imgsz 320, batch 16, 10 epochs, SGD lr0 0.01, seed 0"}
 STORED_REFERENCE = {
     "adg-yolo": [

@@ -56,7 +56,8 @@ class _AvgPool2x2(torch.autograd.Function):
     """A 2 x 2 stride-1 average pool (ADown's) whose backward is the same pool over the gradient zero-padded by one:
     input pixel (i, j) gets a quarter of the output gradients at (i-1..i, j-1..j), exactly what the padded pool sums.
     PyTorch's own avg_pool2d backward is slow in bf16 channels_last: 4.5 ms against 1.6 ms on 16 x 64 x 80 x 80
-    (2-core AMD EPYC Zen 5), a bf16 training step 3 % faster (250 against 258 ms); in fp32 the two are level, so fp32 keeps PyTorch's."""
+    (2-core AMD EPYC Zen 5), a bf16 training step 3 % faster (250 against 258 ms); in fp32 the two are level, so
+    fp32 keeps PyTorch's."""
 
     @staticmethod
     def forward(ctx, x: torch.Tensor) -> torch.Tensor:

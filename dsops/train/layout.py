@@ -38,7 +38,8 @@ def probe_key(model_config: dict, imgsz: int, batch: int) -> str:
 
     cpu = cpu_info()
     net = hashlib.sha256(json.dumps(model_config, sort_keys=True).encode()).hexdigest()[:16]
-    return (f"{cpu['model']} {cpu.get('family')}/{cpu.get('model_number')}|{'+'.join(cpu['isa']) or 'no-simd-flags'}|threads {torch.get_num_threads()}|"
+    isa = "+".join(cpu["isa"]) or "no-simd-flags"
+    return (f"{cpu['model']} {cpu.get('family')}/{cpu.get('model_number')}|{isa}|threads {torch.get_num_threads()}|"
             f"torch {torch.__version__}|{model_config.get('name')} {net}|imgsz {imgsz}|batch {batch}")
 
 
