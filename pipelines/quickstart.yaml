@@ -1,6 +1,6 @@
 # dsops quickstart: synthetic drones -> manifest -> validation -> split -> curate -> train -> evaluate -> INT8 export
-# -> deploy_eval, on 2 CPU cores (15-21 min on an AMD EPYC without AMX; test mAP50 0.89, INT8 within 0.4 points; see the
-# README), nothing downloaded.
+# -> deploy_eval, on 2 CPU cores (4 min on an AMD EPYC Zen 5 in bf16, 12-15 min on a Zen 3 in fp32; test mAP50 0.88,
+# INT8 within 1 point; see the README), nothing downloaded.
 #
 #   dsops run pipelines/quickstart.yaml              # outputs, lock file and logs in ./work/quickstart/
 #   dsops run pipelines/quickstart.yaml              # again: every stage is skipped (nothing changed)
@@ -74,7 +74,7 @@ stages:
 
   train:
     kind: train
-    description: ADG-YOLO on the split's train part, validated on val each 5 epochs; bf16 on CPUs with AMX / AVX512_BF16, else fp32
+    description: ADG-YOLO on the split's train part, validated on val every 5 epochs; bf16 with AMX or AVX512_BF16
     inputs:
       manifest: split.manifest
     params:                    # schemas/train-config.schema.json (defaults: the paper's recipe)

@@ -51,7 +51,7 @@ def test_train_and_range_eval_are_the_recipe():
     st = stages()
     assert list(st) == ["synth_random", "synth_fixed", "ingest", "split", "train", "range_eval"]
     recipe = yaml.safe_load(RECIPE.read_text())
-    # the one departure, on purpose: precision auto (bf16 on AMX CPUs, as measured; fp32 without AMX)
+    # the one departure, on purpose: precision auto (bf16 with AMX or AVX512_BF16, as measured; fp32 without)
     assert recipe["precision"] == "bf16" and st["train"]["params"]["precision"] == "auto"
     assert TrainConfig.from_dict({**recipe, "precision": "auto"}) == TrainConfig.from_dict(st["train"]["params"])
     commands, _ = header()
