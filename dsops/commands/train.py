@@ -37,7 +37,8 @@ def add_arguments(p) -> None:
     p.add_argument("--workers", type=int)
     p.add_argument("--device", help="auto | cpu | cuda | cuda:N")
     p.add_argument("--threads", type=int, help="torch threads per process (default: all cores / processes)")
-    add_precision_arg(p)
+    add_precision_arg(p, help="default auto: bf16 on GPUs from compute capability 8.0 (fp16 below) and on CPUs "
+                      "with AMX or AVX512_BF16, else fp32")
     p.add_argument("--augment", help="augmentation pipeline YAML (default pipelines/augment/default.yaml)")
     p.add_argument("--seed", type=int)
     p.add_argument("--max-train-images", type=int, dest="max_train_images")
