@@ -75,9 +75,16 @@ STORED_REFERENCE = {
 }
 
 
-def stored_reference(model: str, cpu: dict) -> dict | None:
+def schedule_of(args) -> str:
+    """The benchmark's schedule in the words STORED_REFERENCE records it with."""
+    return (f"DroneNet {args.images} / {args.val_images}, imgsz {args.imgsz}, batch {args.batch}, {args.epochs} "
+            f"epochs, {args.optimizer} lr0 {args.lr0:g}, seed {args.seed}")
+
+
+def stored_reference(model: str, cpu: dict, schedule: str | None = None) -> dict | None:
     """The stored reference row for ``model`` measured on a CPU like ``cpu`` (dsops.core.cpus.cpu_info), else the
-    newest one, its row saying it is another CPU's (its img/s does not compare with this machine's)."""
+    newest one, its row saying it is another CPU's (its img/s does not compare with this machine's); and where this
+    run's ``schedule`` is not the stored one's, saying that too (its wall time and mAP then compare with nothing)."""
     entries = STORED_REFERENCE.get(model)
     if not entries:
         return None
@@ -85,6 +92,8 @@ def stored_reference(model: str, cpu: dict) -> dict | None:
     same = [e for e in entries if e["cpu_id"] == here]
     ref = (same or entries)[-1]
     note = "" if same else "; ANOTHER CPU, not comparable with this one's rows"
+    if schedule is not None and schedule != ref["schedule"]:
+        note += f"; another schedule ({ref['schedule']}): only its img/s compares"
     return {**ref, "model": model, "row": f"{ref['row']}, {ref['date']}, {ref['cpu']}{note}"}
 
 
@@ -318,7 +327,7 @@ def main() -> None:
                 rows.append(reference_row(args, model, manifest, work))
                 save()
             elif model in STORED_REFERENCE:
-                rows.append(stored_reference(model, cpu))
+                rows.append(stored_reference(model, cpu, schedule_of(args)))
             else:
                 print(f"{model}: no reference row (no --reference-python, no stored figure)", flush=True)
             runs = [(p, {}) for p in args.precision] + [(args.precision[0], v) for v in variants]

@@ -18,6 +18,12 @@ def test_the_stored_reference_is_this_cpus_or_says_it_is_another():
     assert b["img_s"] == 27.8 and "Zen 5" in b["row"] and "ANOTHER CPU" not in b["row"]
     assert "ANOTHER CPU" in c["row"] and c["model"] == "adg-yolo"
     assert bench.stored_reference("yolo11n", zen5) is None
+    # the default arguments are the stored schedule; another epoch count is said to be one
+    args = bench.argparse.Namespace(images=400, val_images=100, imgsz=320, batch=16, epochs=10, optimizer="SGD",
+                                    lr0=0.01, seed=0)
+    assert "schedule" not in bench.stored_reference("adg-yolo", zen5, bench.schedule_of(args))["row"]
+    args.epochs = 30
+    assert "another schedule" in bench.stored_reference("adg-yolo", zen5, bench.schedule_of(args))["row"]
     # each stored figure is the reference row of the results file it came from
     ref = next(r for r in json.loads((ROOT / "benchmarks/results/train-vs-ultralytics-amd-epyc-zen5-e10.json")
                                      .read_text())["rows"] if r["row"].startswith("Ultralytics"))
