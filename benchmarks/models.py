@@ -1,5 +1,6 @@
 """CPU latency of every detector: batch 1, fused, at 640 and 320, 1 and 2 threads, fp32 NCHW and bf16 autocast
-with channels_last (this CPU has AMX, which only the bf16 path uses).
+with channels_last (bf16 is fast only on CPUs with bf16 in hardware, AMX or AVX512_BF16: the first line names the
+CPU and its flags).
 
     .venv/bin/python benchmarks/models.py [--models adg-yolo yolo11n] [--sizes 640 320] [--threads 1 2]
                                           [--runs 30] [--warmup 5] [--nc 4] [--json out.json]
@@ -57,11 +58,11 @@ def main(argv=None) -> int:
 
     import torch
 
+    from dsops.core.cpus import describe_cpu
     from dsops.models import build_model
     from dsops.models.flops import gflops, n_params
 
-    amx = "amx_tile" in Path("/proc/cpuinfo").read_text() if Path("/proc/cpuinfo").exists() else "unknown"
-    print(f"torch {torch.__version__}, {os.cpu_count()} CPUs, AMX {amx}, load average {os.getloadavg()[0]:.1f} at start")
+    print(f"torch {torch.__version__}, {describe_cpu()}, load average {os.getloadavg()[0]:.1f} at start")
     torch.manual_seed(0)
     fp32, bf16, info = {}, {}, {}
     for name in args.models:

@@ -300,7 +300,8 @@ def main() -> None:
     print(f"DroneNet {args.images} train / {args.val_images} val, imgsz {args.imgsz}, batch {args.batch}, "
           f"{args.epochs} epochs{' (fast: no validation)' if args.fast else ''}, seed {args.seed}, "
           f"{args.optimizer} lr0 {args.lr0}, close_mosaic {args.close_mosaic}, threads {args.threads or 'all'}, "
-          f"dsops workers {'auto' if args.workers is None else args.workers}, cache {'auto' if args.cache is None else ('on' if args.cache else 'off')}"
+          f"dsops workers {'auto' if args.workers is None else args.workers}, "
+          f"cache {'auto' if args.cache is None else ('on' if args.cache else 'off')}"
           f"{', compiled' if args.compile else ''}",
           flush=True)
     rows = []
