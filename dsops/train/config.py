@@ -68,7 +68,7 @@ class TrainConfig:
     dist_timeout: float = 3600.0       # DDP: seconds any collective may wait (others wait while rank 0 validates)
     allocator: str = "auto"            # "auto": on the CPU, glibc malloc keeps freed memory for the next step (no
                                        # page faults re-fetching it); "system": malloc as the process has it
-    compile: bool = False              # torch.compile the train step: ~20 % faster in bf16 on AMX, minutes to compile
+    compile: bool = False              # torch.compile the train step: ~20 % faster in bf16 on AMX only (README)
     # validation
     val_interval: int = 1              # validate every N epochs (always after the last)
     val_conf: float = 0.001
