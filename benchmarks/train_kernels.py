@@ -12,9 +12,11 @@ backward data, backward weights) it prints the time, the calls, the GFLOP and th
 what oneDNN took of it (the rest: BatchNorm, SiLU, concatenation, pooling, autograd), the rate of a 2048^3 SGEMM on
 the same threads, and the ceiling: batch / convolution seconds, the img/s a step could reach if everything but the
 convolutions were free, and the page faults of the step (``--allocator`` as the trainer's: auto keeps freed memory
-for the next step, system leaves glibc's malloc as it is). A trainer on the same kernels (dsops, or Ultralytics) cannot pass that ceiling. Convolutions
-PyTorch sends to its own kernels instead (it does for some small problems, e.g. 1 x 1 at batch 2 on one thread) are
-counted and named, not timed.
+for the next step, system leaves glibc's malloc as it is). A trainer on the same kernels (dsops, or Ultralytics)
+cannot pass that ceiling. Convolutions PyTorch sends to its own kernels instead (it does for some small problems, e.g.
+1 x 1 at batch 2 on one thread) are counted and named, not timed. Last, what the rest is made of: one more step under
+torch.profiler, its ATen operators other than the convolutions by self time (BatchNorm forward and backward, SiLU,
+copies, ...), the profiler's overhead included.
 """
 from __future__ import annotations
 
@@ -32,7 +34,10 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 MARK = "DSOPS-TIMED-STEP"
+TOP_OPS = 12
 CONV_KINDS = ("kxk", "1x1", "depthwise")
+# the ATen operators whose self time is oneDNN's convolutions (timed from its log instead)
+CONV_OPS = ("aten::mkldnn_convolution", "aten::convolution_backward", "aten::_convolution", "aten::convolution")
 PASSES = {"forward_training": "forward", "backward_data": "backward data", "backward_weights": "backward weights"}
 _PROBLEM = re.compile(r"(?:g(?P<g>\d+))?mb(?P<mb>\d+)_ic(?P<ic>\d+)oc(?P<oc>\d+)_.*?oh(?P<oh>\d+).*?kh(?P<kh>\d+)"
                       r".*?ow(?P<ow>\d+).*?kw(?P<kw>\d+)")
@@ -112,7 +117,20 @@ def child(args) -> None:
         a @ b
     sgemm = 2 * 2048 ** 3 * 5 / (time.perf_counter() - t) / 1e9
     print(json.dumps({"step_s": step_s, "sgemm_gflop_s": sgemm, "conv_forwards": calls[0], "page_faults": faults,
-                      "allocator": allocator}), flush=True)
+                      "allocator": allocator, "other_ops": other_ops(step)}), flush=True)
+
+
+def other_ops(step) -> list[dict]:
+    """One more step under torch.profiler: the ATen operators other than the convolutions, by self time (what 'the
+    rest' is made of: BatchNorm, SiLU, concatenation, pooling, ...), heaviest first. The profiler's own overhead is in
+    these times, so they add up to somewhat more than the rest of the timed step."""
+    from torch.profiler import ProfilerActivity, profile
+
+    with profile(activities=[ProfilerActivity.CPU]) as prof:
+        step()
+    rows = [{"op": e.key, "ms": e.self_cpu_time_total / 1000, "calls": e.count} for e in prof.key_averages()
+            if e.key.startswith("aten::") and e.key not in CONV_OPS and e.self_cpu_time_total > 0]
+    return sorted(rows, key=lambda r: -r["ms"])
 
 
 def main(argv=None) -> int:
@@ -163,6 +181,11 @@ def main(argv=None) -> int:
     kept = tail["allocator"]["retain_freed"]
     print(f"page faults in the step: {tail['page_faults']} (malloc "
           f"{'keeps freed memory' if kept else 'as it is: ' + tail['allocator']['reason']})")
+    ops = tail["other_ops"]
+    print(f"the rest by operator (self time, one more step under torch.profiler; top {min(len(ops), TOP_OPS)} of "
+          f"{len(ops)}):\n| operator | ms | calls |\n|---|---:|---:|")
+    for r in ops[:TOP_OPS]:
+        print(f"| {r['op']} | {r['ms']:.1f} | {r['calls']} |")
     if outside:
         print(f"{outside} of {tail['conv_forwards']} convolutions ran outside oneDNN (ATen's own kernels; PyTorch "
               "picks them for some small problems): their time is in 'the rest', and the ceiling leaves them out")
@@ -179,7 +202,7 @@ def main(argv=None) -> int:
             "onednn_ms": onednn_ms, "conv_ms": conv_ms, "sgemm_gflop_s": tail["sgemm_gflop_s"],
             "conv_forwards": tail["conv_forwards"], "conv_forwards_outside_onednn": outside,
             "page_faults": tail["page_faults"], "allocator": tail["allocator"],
-            "ceiling_img_s": ceiling})
+            "ceiling_img_s": ceiling, "other_ops": ops})
     return 0
 
 

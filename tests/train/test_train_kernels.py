@@ -49,4 +49,11 @@ def test_a_real_step_is_read_pass_by_pass(bench, tmp_path, capsys):
     assert doc["conv_forwards"] == len(convs) and doc["conv_forwards_outside_onednn"] == len(convs) - onednn >= 0
     assert 0 < doc["conv_ms"] <= doc["onednn_ms"] < doc["step_ms"] and doc["sgemm_gflop_s"] > 0
     assert doc["ceiling_img_s"] == pytest.approx(2 / (doc["conv_ms"] / 1000))
-    assert "ceiling with everything but the convolutions free" in capsys.readouterr().out
+    # the rest by operator: BatchNorm's passes are there, the convolutions (timed from oneDNN's log) are not
+    ops = {r["op"]: r for r in doc["other_ops"]}
+    assert {"aten::native_batch_norm", "aten::native_batch_norm_backward", "aten::silu"} <= set(ops)
+    assert not set(ops) & set(bench.CONV_OPS) and ops["aten::native_batch_norm"]["calls"] == sum(
+        isinstance(m, torch.nn.BatchNorm2d) for m in build_model("yolo11n", nc=3).modules())
+    assert [r["ms"] for r in doc["other_ops"]] == sorted((r["ms"] for r in doc["other_ops"]), reverse=True)
+    out = capsys.readouterr().out
+    assert "ceiling with everything but the convolutions free" in out and "| aten::native_batch_norm |" in out
