@@ -43,8 +43,8 @@ def test_a_real_step_is_read_pass_by_pass(bench, tmp_path, capsys):
     assert {("kxk", "forward"), ("kxk", "backward data"), ("kxk", "backward weights")} <= passes
     # every convolution of the network but DFL's (the box decoding, not run in training) runs once; at batch 2 on
     # one thread PyTorch takes its own kernels for some 1x1 ones, which are counted apart
-    convs = [m for name, m in build_model("yolo11n", nc=3).named_modules()
-             if isinstance(m, torch.nn.Conv2d) and ".dfl." not in name]
+    net = build_model("yolo11n", nc=3)
+    convs = [m for name, m in net.named_modules() if isinstance(m, torch.nn.Conv2d) and ".dfl." not in name]
     onednn = sum(r["calls"] for r in doc["rows"] if r["pass"] == "forward")
     assert doc["conv_forwards"] == len(convs) and doc["conv_forwards_outside_onednn"] == len(convs) - onednn >= 0
     assert 0 < doc["conv_ms"] <= doc["onednn_ms"] < doc["step_ms"] and doc["sgemm_gflop_s"] > 0
@@ -53,7 +53,7 @@ def test_a_real_step_is_read_pass_by_pass(bench, tmp_path, capsys):
     ops = {r["op"]: r for r in doc["other_ops"]}
     assert {"aten::native_batch_norm", "aten::native_batch_norm_backward", "aten::silu"} <= set(ops)
     assert not set(ops) & set(bench.CONV_OPS) and ops["aten::native_batch_norm"]["calls"] == sum(
-        isinstance(m, torch.nn.BatchNorm2d) for m in build_model("yolo11n", nc=3).modules())
+        isinstance(m, torch.nn.BatchNorm2d) for m in net.modules())
     assert [r["ms"] for r in doc["other_ops"]] == sorted((r["ms"] for r in doc["other_ops"]), reverse=True)
     out = capsys.readouterr().out
     assert "ceiling with everything but the convolutions free" in out and "| aten::native_batch_norm |" in out
