@@ -33,6 +33,11 @@ def read_lock(path: Path, name: str, pipeline_file: Path) -> dict:
 
 
 def write_lock(path: Path, lock: dict, stage_names: list[str]) -> None:
-    """Write atomically, keeping only stages the pipeline still has, in run order."""
-    stages = {n: lock["stages"][n] for n in stage_names if n in lock["stages"]}
-    atomic_write_json(path, {**lock, "stages": stages})
+    """Write atomically, keeping only stages the pipeline still has, in run order (and ``interrupted`` only
+    while a stage's attempt is unfinished)."""
+    doc = {k: v for k, v in lock.items() if k != "interrupted"}
+    doc["stages"] = {n: lock["stages"][n] for n in stage_names if n in lock["stages"]}
+    interrupted = {n: lock["interrupted"][n] for n in stage_names if n in lock.get("interrupted", {})}
+    if interrupted:
+        doc["interrupted"] = interrupted
+    atomic_write_json(path, doc)

@@ -33,6 +33,12 @@ def reasons_to_run(stage: Stage, entry: dict | None, fp: dict, inputs: dict[str,
     """``inputs`` is None when an upstream stage will rerun first, so input hashes cannot be known yet."""
     if entry is None:
         return ["never run (no entry in the lock file)"]
+    return fingerprint_changes(entry, fp, inputs) + _output_changes(stage, entry["outputs"], workdir, cache)
+
+
+def fingerprint_changes(entry: dict, fp: dict, inputs: dict[str, dict] | None) -> list[str]:
+    """What differs in kind, params, code and inputs between a lock record (a finished run, or
+    an interrupted one) and now; inputs are skipped when None (not known yet)."""
     out: list[str] = []
     if entry["kind"] != fp["kind"]:
         out.append(f"kind changed ({entry['kind']} -> {fp['kind']})")
@@ -45,7 +51,6 @@ def reasons_to_run(stage: Stage, entry: dict | None, fp: dict, inputs: dict[str,
         out.append(f"code changed ({', '.join(changed)})")
     if inputs is not None:
         out += _artifact_changes("input", entry["inputs"], inputs)
-    out += _output_changes(stage, entry["outputs"], workdir, cache)
     return out
 
 

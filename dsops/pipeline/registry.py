@@ -32,12 +32,13 @@ class StageKind:
     run: Callable
     wants_context: bool
     check: Callable | None = None    # check(params, inputs) at load time; raises UsageError
+    resumable: bool = False          # RESUMABLE: an interrupted run's staged outputs are kept and handed back
 
     def to_dict(self) -> dict:
         return {"kind": self.kind, "inputs": list(self.inputs), "optional_inputs": list(self.optional_inputs),
                 "extra_inputs": self.extra_inputs, "outputs": dict(self.outputs),
                 "params_schema": f"schemas/{self.params_schema}.schema.json" if self.params_schema else None,
-                "code": list(self.code), "description": self.description}
+                "code": list(self.code), "description": self.description, "resumable": self.resumable}
 
 
 def known_kinds() -> list[str]:
@@ -94,12 +95,16 @@ def check_module(module: ModuleType, kind: str) -> StageKind:
     if not callable(fn):
         raise bad("no run(params, inputs, outputs) function")
     sig = inspect.signature(fn)
+    resumable = bool(getattr(module, "RESUMABLE", False))
+    if resumable and "context" not in sig.parameters:
+        raise bad("RESUMABLE needs run(params, inputs, outputs, *, context): the context says what the kept "
+                  "outputs hold (context.resume) and takes the stage's checkpoints (context.checkpoint)")
     return StageKind(kind=kind, module=module, inputs=inputs, optional_inputs=optional,
                      extra_inputs=bool(getattr(module, "EXTRA_INPUTS", False)), outputs=outputs,
                      params_schema=schema, code=code,
                      description=getattr(module, "DESCRIPTION", "") or _first_line(module.__doc__), run=fn,
                      wants_context="context" in sig.parameters,
-                     check=getattr(module, "check", None))
+                     check=getattr(module, "check", None), resumable=resumable)
 
 
 def _names(module, attr, bad, default=None) -> tuple[str, ...]:

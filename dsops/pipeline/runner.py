@@ -4,6 +4,12 @@ The semantics of ``dvc repro``: a stage runs when its params, code, inputs or ou
 (or it is forced); its outputs are written to WORKDIR/.staging/<stage>/ and moved over the old ones only when
 ``run`` returned and wrote all of them; the lock entry is written atomically right after. A failing stage stops
 the run, leaves no partial output and keeps every earlier output and lock entry.
+
+A RESUMABLE stage kind (train) is the exception, like DVC's ``persist: true`` outputs: the lock's ``interrupted``
+section records its attempt (params, code, inputs) when it starts and each checkpoint it reports, and its staging
+folder is kept when it stops after a checkpoint (Ctrl+C, a failure, or a kill -9 / reboot / OOM kill, which no
+``finally`` sees). The next run hands the kept outputs back (``context.resume``) when params, code and inputs are
+those of the attempt; otherwise, or with --force, it starts afresh and says why.
 """
 from __future__ import annotations
 
@@ -23,10 +29,10 @@ from pathlib import Path
 
 from dsops import __version__
 from dsops.core.errors import DataError, DsopsError, UsageError
-from dsops.pipeline.context import StageContext
+from dsops.pipeline.context import Progress, StageContext
 from dsops.pipeline.hashing import HashCache
 from dsops.pipeline.lock import read_lock, write_lock
-from dsops.pipeline.plan import artifact, reasons_to_run, static_fingerprint
+from dsops.pipeline.plan import artifact, fingerprint_changes, reasons_to_run, static_fingerprint
 from dsops.pipeline.spec import Pipeline, Stage
 
 log = logging.getLogger("dsops.pipeline")
@@ -134,18 +140,21 @@ def _visit(pipeline: Pipeline, stage: Stage, lock: dict, cache: HashCache, force
         log.info("%s: skip: unchanged", stage.name)
         return StageResult(stage.name, stage.kind.kind, WOULD_SKIP if dry_run else SKIPPED, ["unchanged"])
     pending.add(stage.name)
+    resume, why = _kept_partial(pipeline, stage, lock, fp, inputs, forced=stage.name in force)
+    reasons += why
     if dry_run:
         log.info("%s: would run: %s", stage.name, "; ".join(reasons))
         return StageResult(stage.name, stage.kind.kind, WOULD_RUN, reasons)
     log.info("%s: run: %s", stage.name, "; ".join(reasons))
     try:
-        entry = _execute(pipeline, stage, fp, inputs, cache, show_progress)
+        entry = _execute(pipeline, stage, fp, inputs, cache, show_progress, lock, resume)
     except Exception as e:  # the stage failed: its error (a bug's with traceback) is the run's result
         expected = isinstance(e, DsopsError)
         log.error("%s: failed: %s", stage.name, e, exc_info=not expected)
         text = str(e) if expected else "".join(traceback.format_exception(e)).rstrip()
         return StageResult(stage.name, stage.kind.kind, FAILED, reasons, error=text)
     lock["stages"][stage.name] = entry
+    lock.get("interrupted", {}).pop(stage.name, None)
     write_lock(pipeline.lock_path, lock, list(pipeline.stages))
     log.info("%s: done in %.1f s: %s", stage.name, entry["duration_s"], _short_summary(entry["summary"]))
     return StageResult(stage.name, stage.kind.kind, RAN, reasons, entry["duration_s"], entry["summary"])
@@ -160,19 +169,68 @@ def _input_artifact(pipeline: Pipeline, stage: Stage, name: str, cache: HashCach
     return artifact(inp.path, pipeline.workdir, cache)
 
 
-def _execute(pipeline: Pipeline, stage: Stage, fp: dict, inputs: dict, cache: HashCache, show_progress: bool) -> dict:
+def _kept_partial(pipeline: Pipeline, stage: Stage, lock: dict, fp: dict, inputs: dict | None,
+                  forced: bool) -> tuple[Progress | None, list[str]]:
+    """Whether the stage resumes what its interrupted attempt left in staging, and the reason that says so."""
+    attempt = lock.get("interrupted", {}).get(stage.name)
+    if attempt is None:
+        return None, []
+    progress = Progress.from_dict(attempt["progress"]) if attempt["progress"] else None
+    head = f"{_attempt_state(attempt)} after {progress}" if progress else _attempt_state(attempt)
+    if forced:
+        changes = ["--force starts afresh"]
+    elif progress is None:
+        changes = ["no checkpoint to resume from"]
+    elif not stage.kind.resumable:
+        changes = [f"stage kind {stage.kind.kind!r} no longer resumes"]
+    elif not (pipeline.staging_dir / stage.name / "new").is_dir():
+        changes = [f"its kept outputs in {pipeline.staging_dir / stage.name} are gone"]
+    else:
+        changes = fingerprint_changes(attempt, fp, inputs)
+    if changes:
+        return None, [f"{head}; starts afresh: {'; '.join(changes)}"]
+    if inputs is None:  # a dry run whose upstream stages would run first: their outputs decide
+        return progress, [f"{head}: resumes at {progress.unit} {progress.done + 1} if its inputs stay the same"]
+    return progress, [f"{head}: resumes at {progress.unit} {progress.done + 1}"]
+
+
+def _attempt_state(attempt: dict) -> str:
+    if attempt["status"] != "running":
+        return {"interrupted": "interrupted (Ctrl+C)", "failed": "failed"}[attempt["status"]]
+    # "running" is only ever left behind by a process that died without unwinding (kill -9, OOM killer, reboot);
+    # the workdir guard keeps a second run out while the first lives, but a dry run may look at a live one.
+    pid = attempt["pid"]
+    return f"running now (pid {pid})" if pid != os.getpid() and _alive(pid) else f"interrupted (pid {pid} killed)"
+
+
+def _execute(pipeline: Pipeline, stage: Stage, fp: dict, inputs: dict, cache: HashCache, show_progress: bool,
+             lock: dict, resume: Progress | None) -> dict:
     staging = pipeline.staging_dir / stage.name
-    _remove(staging)  # leftovers of a run that was killed
+    if resume is None:
+        _remove(staging)  # leftovers of a run that was killed, or kept outputs that no longer apply
     staged = {k: staging / "new" / k / final.name for k, final in stage.outputs.items()}
     for p in staged.values():
         p.parent.mkdir(parents=True, exist_ok=True)
     started = _now()
+    attempt = None
+    if stage.kind.resumable:
+        attempt = {**fp, "inputs": inputs, "started": started, "pid": os.getpid(), "status": "running",
+                   "progress": resume.to_dict() if resume else None}
+        lock.setdefault("interrupted", {})[stage.name] = attempt
+        write_lock(pipeline.lock_path, lock, list(pipeline.stages))
+
+    def on_checkpoint(progress: Progress) -> None:
+        attempt["progress"] = progress.to_dict()
+        write_lock(pipeline.lock_path, lock, list(pipeline.stages))
+
+    keep = False
     t0 = time.perf_counter()
     try:
         kwargs = {}
         if stage.kind.wants_context:
             kwargs["context"] = StageContext(stage.name, pipeline.workdir, dict(stage.outputs), show_progress,
-                                             logging.getLogger(f"dsops.stage.{stage.name}"))
+                                             logging.getLogger(f"dsops.stage.{stage.name}"), resume,
+                                             on_checkpoint if attempt is not None else None)
         summary = stage.kind.run(copy.deepcopy(stage.params), {k: i.path for k, i in stage.inputs.items()},
                                  dict(staged), **kwargs)
         summary = _check_summary(stage, summary)
@@ -181,14 +239,27 @@ def _execute(pipeline: Pipeline, stage: Stage, fp: dict, inputs: dict, cache: Ha
             raise DataError(f"stage {stage.name!r} returned without writing output(s) {', '.join(missing)}",
                             file=stage.kind.module.__file__, fix="write every declared output, or raise an error")
         _move_into_place(staged, stage.outputs, staging / "old")
+    except BaseException as e:  # KeyboardInterrupt too: Ctrl+C must keep a checkpointed attempt
+        if attempt is not None:
+            keep = attempt["progress"] is not None
+            if keep:
+                attempt["status"] = "interrupted" if isinstance(e, KeyboardInterrupt) else "failed"
+                log.warning("%s: %s after %s; its outputs are kept in %s and the next run resumes them",
+                            stage.name, attempt["status"], Progress.from_dict(attempt["progress"]), staging)
+            else:
+                del lock["interrupted"][stage.name]
+            write_lock(pipeline.lock_path, lock, list(pipeline.stages))
+        raise
     finally:
-        _remove(staging)
+        if not keep:
+            _remove(staging)
         with contextlib.suppress(OSError):
             pipeline.staging_dir.rmdir()  # only when empty
     duration = time.perf_counter() - t0
     outputs = {k: artifact(p, pipeline.workdir, cache) for k, p in stage.outputs.items()}
     return {**fp, "inputs": inputs, "outputs": outputs, "started": started, "finished": _now(),
-            "duration_s": round(duration, 3), "dsops_version": __version__, "summary": summary}
+            "duration_s": round(duration, 3), "dsops_version": __version__, "summary": summary,
+            **({"resumed_from": resume.to_dict()} if resume else {})}
 
 
 def _check_summary(stage: Stage, summary) -> dict:

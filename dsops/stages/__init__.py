@@ -24,6 +24,10 @@ Optional, all compatible with the above:
                                            # name, a logger, ``progress(iterable, total=, desc=)`` bars and
                                            # ``final_outputs`` (where each output will sit after the move; use it
                                            # for paths recorded *inside* outputs, e.g. a manifest's source root)
+    RESUMABLE = True                       # a long stage that can continue an interrupted run (train); needs
+                                           # ``context``: call ``context.checkpoint(done, total, unit)`` whenever
+                                           # the staged outputs hold a state to resume from, and read
+                                           # ``context.resume`` (a Progress, or None: start from nothing)
 
 How the runner treats a stage:
 - It checks the module (kind, names, schema) and binds the YAML to it when the pipeline is loaded, before
@@ -46,5 +50,10 @@ How the runner treats a stage:
   refused, so a stale hand list cannot come back.
 - The stage reruns when its params, code version, inputs (content hash; a manifest by its content version) or
   outputs (missing, or changed since they were written) differ from the lock file.
+- A RESUMABLE stage that stops after a checkpoint (Ctrl+C, an error, kill -9, a reboot) keeps its staging folder
+  and an ``interrupted`` record in the lock (params, code, inputs, the last checkpoint). The next run hands the
+  same staged paths back, holding what they held, with ``context.resume`` set, when kind, params, code and inputs
+  are the record's; else (or with --force) it removes them and starts afresh, with the reason in the log. The
+  stage resumes from its own files (train: last.pt): the checkpoint in the lock is for people and --dry-run.
 - The summary dict goes into the lock file, the run log and `dsops run --json`; keep it small (counts, metrics).
 """

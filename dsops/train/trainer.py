@@ -13,6 +13,7 @@ import os
 import random
 import time
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 import torch
@@ -131,8 +132,10 @@ def process_threads(threads: int | None, local_world: int) -> int:
 
 class Trainer:
     def __init__(self, cfg: TrainConfig, manifest_path: str | os.PathLike, run_dir: str | os.PathLike, *,
-                 resume: bool = False, progress: bool = True):
+                 resume: bool = False, progress: bool = True,
+                 on_checkpoint: Callable[[int, int], None] | None = None):
         self.run_dir = Path(run_dir)
+        self.on_checkpoint = on_checkpoint  # (epoch, epochs) once last.pt holds that epoch: `dsops run` records it
         self.manifest_path = Path(manifest_path)
         self.resume_ckpt = None
         if resume:
@@ -359,6 +362,8 @@ class Trainer:
                     self.best_fitness = fit
                 self.elapsed = time.time() - t_start
                 self.save(epoch, metrics, is_best or (not self.val_samples and last))
+                if self.on_checkpoint is not None:
+                    self.on_checkpoint(epoch, cfg.epochs)
                 self.log(_epoch_line(row, cfg.epochs))
             D.barrier(self.dist)
             epoch += 1
@@ -540,5 +545,5 @@ def _epoch_line(r: dict, epochs: int) -> str:
 
 
 def train(cfg: TrainConfig, manifest: str | os.PathLike, run_dir: str | os.PathLike, *, resume: bool = False,
-          progress: bool = True) -> dict:
-    return Trainer(cfg, manifest, run_dir, resume=resume, progress=progress).fit()
+          progress: bool = True, on_checkpoint: Callable[[int, int], None] | None = None) -> dict:
+    return Trainer(cfg, manifest, run_dir, resume=resume, progress=progress, on_checkpoint=on_checkpoint).fit()
