@@ -10,12 +10,16 @@ DESCRIPTION = """\
 Split a manifest: every image gets a subset (custom / generalization) and a split. Near duplicates (perceptual
 hash + geometric check), exact duplicates, frames of one clip (clip12_000341.jpg) and manifest groups always land
 on one side; within that, splits are stratified by class and COCO box size and hit the target counts. Defaults are
-the ADG-YOLO paper's proportions (generalization 2363/301, custom 2136/534). The report (schemas/split-report)
+the ADG-YOLO paper's test shares (generalization 301 of 2664, custom 534 of 2670), and val is 10 % of what test
+leaves (training validates on it, the INT8 export calibrates on it). Subsets are the paper's two metric groups:
+class `drone` is generalization, drone1-3 custom; an image no class places (a background photo) follows its
+source, and a source of other classes is custom (the summary says how each got its subset). The report (schemas/split-report)
 counts per subset / split / class, box-size histograms, and the leakage audit (empty for dsops' own splits).
 
 --audit checks the split a manifest already has (from train/ val/ test/ folders or --split at ingest), or the one
 a dataset ships (--list), and exits 1 on leakage. --keep writes a manifest that keeps that split as it is, with
-the leakage listed in the summary and the report (exit 0: keeping it was asked for).
+the leakage listed in the summary and the report (exit 0: keeping it was asked for); a kept split without val
+(train/ + test/ folders) gets one carved from its train groups.
 
 examples:
   dsops split dronenet.jsonl -o dronenet.split.jsonl            # report beside it: dronenet.split.report.json
@@ -115,6 +119,12 @@ def run(args) -> int:
     for sub, splits in doc["targets"].items():
         got = ", ".join(f"{k} {report.counts(sub, k)}" for k, v in splits.items() if v or report.counts(sub, k))
         lines.append(f"  {sub}: {got}  (target {', '.join(f'{k} {v}' for k, v in splits.items() if v)})")
+    lines.append("  subsets from: " + ", ".join(f"{how} {n}" for how, n in doc["subsets_from"].items()))
+    if any(how.startswith("default") for how in doc["subsets_from"]):
+        lines[-1] += ("  (no class rule or ingest --subset placed those; a split config's default_subset or "
+                      "subset_rules changes it)")
+    for sub, n in doc["val_carved"].items():
+        lines.append(f"  {sub}: the kept split had no val: {n} images of its train groups are val now")
     off = {f"{sub}/{k}": d for sub, v in doc["deviation"].items() for k, d in v.items() if abs(d) > 1}
     if off:
         lines.append(f"  warning: targets missed by whole groups: {off} (see the report's groups; a smaller "

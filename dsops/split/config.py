@@ -25,14 +25,15 @@ DEFAULT_SEQUENCE_PATTERN = r"^(?P<group>.*\d)_(?P<frame>\d{3,})$"
 @dataclass(frozen=True)
 class SubsetTarget:
     test: float = 0.2          # < 1: fraction of the subset; >= 1: image count
-    val: float = 0.0           # < 1: fraction of what test leaves; >= 1: image count
+    val: float = 0.1           # < 1: fraction of what test leaves; >= 1: image count (training's validation and
+                               # the INT8 export's calibration images come from it)
     extra_test_classes: tuple[str, ...] = ()   # the paper added extra images of chosen classes to test
     extra_test: int = 0        # how many extra images (of those classes) move from train to test
 
     def counts(self, n: int) -> tuple[int, int]:
         """(test, val) image counts for a subset of ``n`` images."""
-        test = _amount(self.test, n)
-        val = _amount(self.val, n - test)
+        test = amount(self.test, n)
+        val = amount(self.val, n - test)
         if test + val > n:
             raise UsageError(f"test ({test}) + val ({val}) exceed the subset's {n} images",
                              fix="lower the test/val counts in the split config")
@@ -64,7 +65,9 @@ class SplitConfig:
     # Subset of an image the manifest leaves open: the first rule whose classes include one of its box classes.
     subset_rules: dict[str, tuple[str, ...]] = field(default_factory=lambda: {
         "custom": ("drone1", "drone2", "drone3"), "generalization": ("drone", "Drone")})
-    default_subset: str | None = None      # subset of images no rule places (e.g. background images)
+    # subset of images no ingest tag, class rule or source places (a user's own classes): the custom targets;
+    # None makes such an image an error
+    default_subset: str | None = "custom"
     sequence_pattern: str | None = DEFAULT_SEQUENCE_PATTERN
     near_duplicates: NearDuplicateConfig = field(default_factory=NearDuplicateConfig)
     keep: bool = False   # keep the manifest's own split (folders at ingest) and only report its leakage
@@ -120,7 +123,8 @@ def load_split_config(path: str | os.PathLike | None) -> SplitConfig:
     return SplitConfig.from_dict(load_config(path, "split-config"))
 
 
-def _amount(value: float, n: int) -> int:
+def amount(value: float, n: int) -> int:
+    """Images a split size means in a set of ``n``: a fraction below 1, else a whole count (at most ``n``)."""
     if value < 0:
         raise UsageError(f"a split size cannot be negative ({value})", fix="use a fraction in [0, 1) or a count")
     if value < 1:

@@ -15,7 +15,7 @@ from dsops.core.manifest import Manifest
 from dsops.core.types import SPLITS, Sample
 from dsops.split import assign as assign_mod
 from dsops.split.audit import audit
-from dsops.split.config import SplitConfig
+from dsops.split.config import SplitConfig, amount
 from dsops.similarity import duplicates
 from dsops.similarity.groups import Link, build_groups, exact_links
 from dsops.split.groups import manifest_group_links, sequence_links
@@ -45,38 +45,51 @@ class SplitReport:
 
 
 def resolve_subsets(manifest: Manifest, config: SplitConfig) -> tuple[list[str], Counter]:
-    """Subset of every sample: the sample's own, its source's, the first class rule that fits, or the default."""
+    """Subset of every sample: the sample's own, its source's, the first class rule that fits, else the subset most
+    of its source's images got that way (background images and unruled classes follow their folder), else
+    ``config.default_subset``. Only ``default_subset: null`` makes a sample left without one an error."""
     rule_of_class: dict[str, str] = {}
     for subset, names in config.subset_rules.items():
         for name in names:
             rule_of_class.setdefault(name, subset)
     source_subset = {s.name: s.subset for s in manifest.sources}
-    out, how = [], Counter()
-    unresolved = []
+    out: list[str | None] = []
+    how = Counter()
     for s in manifest.samples:
+        by_rule = [rule_of_class[manifest.classes[b.cls]] for b in s.boxes
+                   if 0 <= b.cls < len(manifest.classes) and manifest.classes[b.cls] in rule_of_class]
         if s.subset:
             out.append(s.subset)
             how["sample"] += 1
-            continue
-        if source_subset.get(s.source):
+        elif source_subset.get(s.source):
             out.append(source_subset[s.source])
             how["source"] += 1
-            continue
-        by_rule = [rule_of_class[manifest.classes[b.cls]] for b in s.boxes
-                   if 0 <= b.cls < len(manifest.classes) and manifest.classes[b.cls] in rule_of_class]
-        if by_rule:
+        elif by_rule:
             out.append(Counter(by_rule).most_common(1)[0][0])
             how["class rule"] += 1
-        elif config.default_subset:
-            out.append(config.default_subset)
-            how["default"] += 1
         else:
-            out.append("")
+            out.append(None)
+    by_source: dict[str, Counter] = defaultdict(Counter)
+    for s, sub in zip(manifest.samples, out):
+        if sub:
+            by_source[s.source][sub] += 1
+    unresolved = []
+    for i, s in enumerate(manifest.samples):
+        if out[i]:
+            continue
+        if by_source.get(s.source):
+            out[i] = by_source[s.source].most_common(1)[0][0]
+            how["its source's"] += 1
+        elif config.default_subset:
+            out[i] = config.default_subset
+            how[f"default ({config.default_subset})"] += 1
+        else:
             unresolved.append(s.key)
     if unresolved:
         raise DataError(f"{len(unresolved)} images have no subset (first: {unresolved[0]}): no ingest tag, no "
-                        f"source subset and no class rule matches", fix="set `default_subset:` or `subset_rules:` "
-                        "in the split config, or give the source a subset at ingest")
+                        f"source subset, no class rule matches and the split config sets `default_subset: null`",
+                        fix="remove `default_subset: null` from the split config (images then default to "
+                            f"{SplitConfig.default_subset!r}), or give the source a subset at ingest (--subset)")
     return out, how
 
 
@@ -131,9 +144,13 @@ def split_manifest(manifest: Manifest, config: SplitConfig | None = None, *, has
 
     split_of: dict[int, str] = {}
     targets_doc, extra_doc = {}, {}
-    if config.keep:  # the user's split as it is: the targets are what it holds
+    carved_doc = {}
+    if config.keep:  # the user's split as it is: the targets are what it holds (and a val, if it has none)
         split_of = {i: s.split for i, s in enumerate(samples)}
         for sub in sorted(home):
+            carved = _carve_val(home[sub], split_of, config.target(sub), config.seed)
+            if carved:
+                carved_doc[sub] = carved
             held = Counter(split_of[i] for g in home[sub] for i in g.members)
             targets_doc[sub] = {k: held.get(k, 0) for k in SPLITS}
     for sub in sorted(home) if not config.keep else ():
@@ -172,6 +189,7 @@ def split_manifest(manifest: Manifest, config: SplitConfig | None = None, *, has
         "targets": targets_doc,
         "deviation": deviation,
         "extra_test": extra_doc,
+        "val_carved": carved_doc,
         "groups": _groups_summary(components, links),
         **stats,
         "leakage": leakage,
@@ -196,6 +214,28 @@ def _check_keepable(manifest: Manifest) -> None:
                         f"{missing[0].key}; by source: {dict(by_source)})",
                         fix="ingest them with their split (train/ val/ test/ folders, `--split`, or `split:` per "
                             "source in the ingest config), or split without --keep / keep: false")
+
+
+def _carve_val(groups: list[assign_mod.Group], split_of: dict[int, str], target, seed: int) -> int:
+    """keep: a kept split without val (train/ + test/ folders) gets one from its train groups, as a new split
+    would (``target.val`` of what test leaves). Only groups wholly in train move, so nothing new leaks."""
+    members = [i for g in groups for i in g.members]
+    if any(split_of[i] == "val" for i in members) or not target.val:
+        return 0
+    in_train = [g for g in groups if all(split_of[i] == "train" for i in g.members)]
+    n_test = sum(1 for i in members if split_of[i] == "test")
+    n_val = min(amount(target.val, len(members) - n_test), sum(g.size for g in in_train))
+    if not n_val:
+        return 0
+    n_train = sum(g.size for g in in_train)
+    chosen = assign_mod.assign(in_train, {"train": n_train - n_val, "val": n_val, "test": 0}, seed)
+    moved = 0
+    for g in in_train:
+        if chosen[g.id] == "val":
+            for i in g.members:
+                split_of[i] = "val"
+            moved += g.size
+    return moved
 
 
 def _extra_test(groups, chosen, target, manifest, samples, seed) -> int:

@@ -1,5 +1,6 @@
 """Splits kept as folders: LabelImg train/ val/ test/ siblings, images/<split> + labels/<split>, --split, split:."""
 import json
+from collections import Counter
 import shutil
 from pathlib import Path
 
@@ -117,3 +118,23 @@ def test_keep_needs_a_split_on_every_image(tmp_path, make_image, voc_xml, capsys
     err = capsys.readouterr().err
     assert "1 of 1 images have no split to keep" in err and "--split" in err
     assert not (tmp_path / "k.jsonl").exists()
+
+
+def test_a_kept_train_test_layout_gets_a_val_from_its_train_groups(tmp_path, make_image, voc_xml, capsys):
+    """LabelImg train/ + test/ folders and `dsops split --keep`: test stays as it is, val comes out of train."""
+    root = tmp_path / "drones"
+    for split, n in (("train", 30), ("test", 5)):
+        for i in range(n):
+            make_image(root / split / f"{split}{i}.jpg")
+            (root / split / f"{split}{i}.xml").write_text(voc_xml(f"{split}{i}.jpg"))
+    out, kept = tmp_path / "m.jsonl", tmp_path / "k.jsonl"
+    assert main(["ingest", str(root), "-o", str(out)]) == 0
+    capsys.readouterr()
+    assert main(["split", str(out), "--keep", "-o", str(kept), "--no-near", "--cache", ""]) == 0
+    text = capsys.readouterr().out
+    before = {s.key: s.split for s in Manifest.read(out)}
+    after = {s.key: s.split for s in Manifest.read(kept)}
+    assert Counter(after.values()) == {"train": 27, "val": 3, "test": 5}  # 10 % of what test leaves
+    assert all(after[k] == "test" for k, v in before.items() if v == "test")
+    assert all(before[k] == "train" for k, v in after.items() if v == "val")
+    assert "the kept split had no val: 3 images of its train groups are val now" in text

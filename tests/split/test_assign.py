@@ -23,10 +23,11 @@ def _manifest(n=300, classes=("drone",), subset="generalization", name_fmt="img{
 def test_paper_proportions_hit_exact_counts():
     m = _manifest(2664)
     out, rep = split_manifest(m, SplitConfig(near_duplicates=NO_NEAR))
-    assert rep.counts("generalization", "test") == 301 and rep.counts("generalization", "train") == 2363
+    # the paper's test share, and val = 10 % of the paper's train (its calibration images come from a val split)
+    assert [rep.counts("generalization", k) for k in ("train", "val", "test")] == [2127, 236, 301]
     custom = _manifest(2670, classes=("drone1", "drone2", "drone3"), subset="custom")
     _, rep = split_manifest(custom, SplitConfig(near_duplicates=NO_NEAR))
-    assert rep.counts("custom", "test") == 534 and rep.counts("custom", "train") == 2136
+    assert [rep.counts("custom", k) for k in ("train", "val", "test")] == [1922, 214, 534]
     assert PAPER_TEST["generalization"] == 301 / 2664
 
 
@@ -90,5 +91,17 @@ def test_subset_from_class_rule_and_unresolved_is_an_error():
     out, rep = split_manifest(m, SplitConfig(near_duplicates=NO_NEAR))
     assert {s.subset for s in out} == {"custom"} and rep.to_dict()["subsets_from"] == {"class rule": 10}
     odd = _manifest(10, classes=("bird",), subset=None)
-    with pytest.raises(DataError, match="no subset"):
-        split_manifest(odd, SplitConfig(near_duplicates=NO_NEAR))
+    out, rep = split_manifest(odd, SplitConfig(near_duplicates=NO_NEAR))  # a user's own classes: the default
+    assert {s.subset for s in out} == {"custom"} and rep.to_dict()["subsets_from"] == {"default (custom)": 10}
+    with pytest.raises(DataError, match="no subset.*default_subset: null"):
+        split_manifest(odd, SplitConfig(near_duplicates=NO_NEAR, default_subset=None))
+
+
+def test_background_images_follow_their_source():
+    """A LabelImg folder of class `drone` with photos that have no box: those take the folder's subset."""
+    boxed = _manifest(20, subset=None).samples
+    empty = [Sample(f"negative_{i}.jpg", f"{i + 100:064x}", 640, 480, (), "s", None) for i in range(5)]
+    m = Manifest("t", ["drone"], [Source("s", "/nowhere", "voc", None)], boxed + empty)
+    out, rep = split_manifest(m, SplitConfig(near_duplicates=NO_NEAR, default_subset=None))
+    assert {s.subset for s in out} == {"generalization"}
+    assert rep.to_dict()["subsets_from"] == {"class rule": 20, "its source's": 5}

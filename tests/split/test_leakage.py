@@ -105,7 +105,7 @@ def test_dronenet_paper_split_is_leak_free_and_its_own_split_is_not(dronenet_man
     m = dronenet_manifest
     assert Counter(s.split for s in m.samples) == {"train": 2389, "test": 266, None: 9}
     out, report = split_manifest(m, SplitConfig(), cache=tmp_path / "c.json")
-    assert report.counts("generalization", "test") == 301 and report.counts("generalization", "train") == 2363
+    assert [report.counts("generalization", k) for k in ("train", "val", "test")] == [2127, 236, 301]
     doc = report.to_dict()
     assert doc["leakage"]["clean"] and doc["leakage"]["cross_split_pairs"] == 0
     # the near-duplicate clusters are small: the geometric check keeps plain-sky photos apart
