@@ -24,8 +24,11 @@ def artifact(path: Path, workdir: Path, cache: HashCache) -> dict:
 
 def static_fingerprint(stage: Stage) -> dict:
     modules = code_versions(stage.kind.code)
-    return {"kind": stage.kind.kind, "params": stage.params, "params_hash": sha256_json(stage.params),
-            "code": {"version": sha256_json(modules), "modules": modules}}
+    fp = {"kind": stage.kind.kind, "params": stage.params, "params_hash": sha256_json(stage.params),
+          "code": {"version": sha256_json(modules), "modules": modules}}
+    if stage.pipeline_params:  # only then: the records of stages without ${...} stay as they were
+        fp["pipeline_params"] = stage.pipeline_params
+    return fp
 
 
 def reasons_to_run(stage: Stage, entry: dict | None, fp: dict, inputs: dict[str, dict] | None,
@@ -37,11 +40,21 @@ def reasons_to_run(stage: Stage, entry: dict | None, fp: dict, inputs: dict[str,
 
 
 def fingerprint_changes(entry: dict, fp: dict, inputs: dict[str, dict] | None) -> list[str]:
-    """What differs in kind, params, code and inputs between a lock record (a finished run, or
+    """What differs in kind, pipeline params, params, code and inputs between a lock record (a finished run, or
     an interrupted one) and now; inputs are skipped when None (not known yet)."""
     out: list[str] = []
     if entry["kind"] != fp["kind"]:
         out.append(f"kind changed ({entry['kind']} -> {fp['kind']})")
+    used, recorded = fp.get("pipeline_params", {}), entry.get("pipeline_params", {})
+    for name in sorted(set(used) | set(recorded)):
+        if name not in recorded:
+            out.append(f"now uses pipeline param {name}")
+        elif name not in used:
+            out.append(f"no longer uses pipeline param {name}")
+        elif _short(used[name], 10**9) != _short(recorded[name], 10**9):
+            # in full: a path param's difference is often at its end
+            out.append(f"pipeline param {name} changed ({_short(recorded[name], 10**9)} -> "
+                       f"{_short(used[name], 10**9)})")
     if entry["params_hash"] != fp["params_hash"]:
         out.append("params changed (" + params_diff(entry["params"], fp["params"]) + ")")
     if entry["code"]["version"] != fp["code"]["version"]:

@@ -15,6 +15,7 @@ from pathlib import Path
 
 from dsops.core.errors import UsageError
 from dsops.core.schema import load_yaml, validate, yaml_line
+from dsops.pipeline.params import resolve_params
 from dsops.pipeline.registry import StageKind, known_kinds, load_kind, unknown_kind_fix
 
 REFERENCE = re.compile(r"^([A-Za-z_][A-Za-z0-9_-]*)\.([A-Za-z_][A-Za-z0-9_]*)$")
@@ -37,6 +38,7 @@ class Stage:
     outputs: dict[str, Path]                # absolute final paths
     index: int                              # position in the file, to keep the file's order where it is free
     upstream: tuple[str, ...] = ()
+    pipeline_params: dict = field(default_factory=dict)  # the ${name}s it uses -> their resolved values
 
     @property
     def key_path(self) -> tuple[str, str]:
@@ -82,12 +84,20 @@ class Pipeline:
         return [n for n in self.stages if n in need]
 
 
-def load_pipeline(path: str | os.PathLike, *, workdir: str | os.PathLike | None = None) -> Pipeline:
-    """Read, validate and bind ``path``. ``workdir`` (relative to the cwd) overrides the file's ``workdir:``."""
+def load_pipeline(path: str | os.PathLike, *, workdir: str | os.PathLike | None = None,
+                  params: dict[str, str] | None = None) -> Pipeline:
+    """Read, validate and bind ``path``. ``workdir`` (relative to the cwd) overrides the file's ``workdir:``;
+    ``params`` (`dsops run --set NAME=VALUE`, as text) set pipeline params (dsops.pipeline.params)."""
     path = Path(path).resolve()
     doc = load_yaml(path)
     _reject_duplicate_keys(path)
     validate(doc, "pipeline", file=path)
+
+    def is_reference(value) -> bool:
+        m = REFERENCE.match(value)
+        return bool(m) and m.group(1) in doc["stages"]
+
+    doc, used = resolve_params(doc, path, params or {}, cwd=Path.cwd(), is_reference=is_reference)
     name = doc.get("name", path.stem)
     if workdir is not None:
         wd = Path(workdir).resolve()
@@ -99,6 +109,8 @@ def load_pipeline(path: str | os.PathLike, *, workdir: str | os.PathLike | None 
     reserved = (pipeline.lock_path, pipeline.log_dir, pipeline.staging_dir, pipeline.hash_cache_path.parent,
                 pipeline.guard_path)
     pipeline.stages = _Binder(path, wd, doc["stages"], reserved).ordered()
+    for stage_name, values in used.items():
+        pipeline.stages[stage_name].pipeline_params = values
     return pipeline
 
 
