@@ -140,7 +140,7 @@ def _visit(pipeline: Pipeline, stage: Stage, lock: dict, cache: HashCache, force
         log.info("%s: skip: unchanged", stage.name)
         return StageResult(stage.name, stage.kind.kind, WOULD_SKIP if dry_run else SKIPPED, ["unchanged"])
     pending.add(stage.name)
-    resume, why = _kept_partial(pipeline, stage, lock, fp, inputs, forced=stage.name in force)
+    resume, why = _kept_partial(pipeline, stage, lock, fp, inputs, forced=stage.name in force, dry_run=dry_run)
     reasons += why
     if dry_run:
         log.info("%s: would run: %s", stage.name, "; ".join(reasons))
@@ -169,14 +169,15 @@ def _input_artifact(pipeline: Pipeline, stage: Stage, name: str, cache: HashCach
     return artifact(inp.path, pipeline.workdir, cache)
 
 
-def _kept_partial(pipeline: Pipeline, stage: Stage, lock: dict, fp: dict, inputs: dict | None,
-                  forced: bool) -> tuple[Progress | None, list[str]]:
+def _kept_partial(pipeline: Pipeline, stage: Stage, lock: dict, fp: dict, inputs: dict | None, forced: bool,
+                  dry_run: bool) -> tuple[Progress | None, list[str]]:
     """Whether the stage resumes what its interrupted attempt left in staging, and the reason that says so."""
     attempt = lock.get("interrupted", {}).get(stage.name)
     if attempt is None:
         return None, []
     progress = Progress.from_dict(attempt["progress"]) if attempt["progress"] else None
-    head = f"{_attempt_state(attempt)} after {progress}" if progress else _attempt_state(attempt)
+    state = _attempt_state(attempt, dry_run)
+    head = f"{state} after {progress}" if progress else state
     if forced:
         changes = ["--force starts afresh"]
     elif progress is None:
@@ -194,13 +195,14 @@ def _kept_partial(pipeline: Pipeline, stage: Stage, lock: dict, fp: dict, inputs
     return progress, [f"{head}: resumes at {progress.unit} {progress.done + 1}"]
 
 
-def _attempt_state(attempt: dict) -> str:
+def _attempt_state(attempt: dict, dry_run: bool) -> str:
     if attempt["status"] != "running":
         return {"interrupted": "interrupted (Ctrl+C)", "failed": "failed"}[attempt["status"]]
-    # "running" is only ever left behind by a process that died without unwinding (kill -9, OOM killer, reboot);
-    # the workdir guard keeps a second run out while the first lives, but a dry run may look at a live one.
+    # "running" is only ever left behind by a process that died without unwinding (kill -9, OOM killer, reboot):
+    # the workdir guard keeps a second run out while the first lives. A dry run takes no guard and may look at a
+    # live one (a run that holds the guard knows the pid is dead, even if the system gave it to another process).
     pid = attempt["pid"]
-    return f"running now (pid {pid})" if pid != os.getpid() and _alive(pid) else f"interrupted (pid {pid} killed)"
+    return f"running now (pid {pid})" if dry_run and _alive(pid) else f"interrupted (pid {pid} killed)"
 
 
 def _execute(pipeline: Pipeline, stage: Stage, fp: dict, inputs: dict, cache: HashCache, show_progress: bool,
@@ -244,8 +246,9 @@ def _execute(pipeline: Pipeline, stage: Stage, fp: dict, inputs: dict, cache: Ha
             keep = attempt["progress"] is not None
             if keep:
                 attempt["status"] = "interrupted" if isinstance(e, KeyboardInterrupt) else "failed"
-                log.warning("%s: %s after %s; its outputs are kept in %s and the next run resumes them",
-                            stage.name, attempt["status"], Progress.from_dict(attempt["progress"]), staging)
+                log.warning("%s: %s after %s; its outputs are kept in %s and the next run resumes them "
+                            "(--force %s starts afresh)", stage.name, attempt["status"],
+                            Progress.from_dict(attempt["progress"]), staging, stage.name)
             else:
                 del lock["interrupted"][stage.name]
             write_lock(pipeline.lock_path, lock, list(pipeline.stages))

@@ -5,6 +5,7 @@ same with the real train stage, kill -9 included."""
 from __future__ import annotations
 
 import json
+import os
 
 import pytest
 
@@ -72,6 +73,13 @@ def test_a_killed_attempt_reads_as_killed_and_resumes(steps_pipeline, monkeypatc
     path = steps_pipeline.parent / "work" / "steps.lock"
     doc = json.loads(path.read_text())
     doc["interrupted"]["steps"].update(status="running", pid=999999999)
+    path.write_text(json.dumps(doc))
+    assert run(steps_pipeline, dry_run=True).stages[0].reasons[-1] == \
+        "interrupted (pid 999999999 killed) after 3/4 steps: resumes at step 4"
+    live = os.getppid()                  # a dry run beside a run that is still going says so
+    path.write_text(json.dumps(doc).replace("999999999", str(live)))
+    assert run(steps_pipeline, dry_run=True).stages[0].reasons[-1] == \
+        f"running now (pid {live}) after 3/4 steps: resumes at step 4"
     path.write_text(json.dumps(doc))
     res = run(steps_pipeline)
     assert res.stages[0].reasons[-1] == "interrupted (pid 999999999 killed) after 3/4 steps: resumes at step 4"
