@@ -19,7 +19,7 @@ distance noted as predicted. A detection overlapping a live track's box starts n
 
 examples:
   dsops detect clip.mp4 --model runs/adg/best.pt --camera synth --out dets.jsonl --save-video annotated.mp4
-  dsops detect data/frames --model model_int8.onnx --camera cam.yaml --fps 25 --out dets.csv
+  dsops detect data/frames --model exports/adg/model-int8.onnx --camera cam.yaml --fps 25 --out dets.csv
   dsops detect 0 --model model.rknn --camera cam.yaml --out live.jsonl       # camera index 0
 """
 
