@@ -364,3 +364,65 @@ def _parser_of(path):
         sub = dict(next(a for a in sub._actions if hasattr(a, "choices") and isinstance(a.choices, dict)
                         and name in a.choices).choices)[name]
     return sub
+
+
+# A YAML example labelled with the file it is (`# train.yaml` first line, or a ```yaml title="cam.yaml"```
+# block) is checked against that file's schema; one with `stages:` against the pipeline schema; and every stage in
+# an example has its params checked against its kind's PARAMS_SCHEMA, as `dsops run` checks them when a pipeline
+# loads (a `${param}` value is left out: the pipeline fills it in).
+EXAMPLE_SCHEMAS = {"train.yaml": "train-config", "split.yaml": "split-config", "dsops-roots.yaml": "roots",
+                   "cam.yaml": "camera", "ingest.yaml": "ingest", "classmap.yaml": "class-map"}
+YAML_TITLE = re.compile(r'^[ \t]*```yaml[ \t]+title="([^"]+)"', re.M)
+
+
+def yaml_examples():
+    """(page, line, the file the example is or None, the parsed YAML) of every yaml block of every page."""
+    import yaml
+
+    for page in PAGES:
+        text = page.read_text()
+        titles = {text[:m.start()].count("\n") + 2: m.group(1) for m in YAML_TITLE.finditer(text)}
+        for lang, start, body in blocks(text):
+            if lang != "yaml":
+                continue
+            label = re.match(r"#\s*([\w.-]+\.yaml)\b", body[0].strip()) if body else None
+            yield rel(page), start, label.group(1) if label else titles.get(start), yaml.safe_load("\n".join(body))
+
+
+YAML_CASES = list(yaml_examples())
+
+
+@pytest.mark.parametrize("page,line,name,doc", YAML_CASES, ids=[f"{c[0]}:{c[1]}" for c in YAML_CASES])
+def test_yaml_examples_match_their_schemas(page, line, name, doc):
+    from dsops.core.errors import UsageError
+    from dsops.core.schema import validate
+    from dsops.pipeline.registry import known_kinds, load_kind
+
+    checked = []
+    try:
+        if name in EXAMPLE_SCHEMAS:
+            validate(doc, EXAMPLE_SCHEMAS[name])
+            checked.append(name)
+        if isinstance(doc, dict) and "stages" in doc:
+            validate(doc, "pipeline")
+            checked.append("pipeline")
+        stages = doc.get("stages", doc) if isinstance(doc, dict) else {}
+        for stage, spec in (stages.items() if isinstance(stages, dict) else []):
+            if not isinstance(spec, dict) or "params" not in spec:
+                continue
+            kind = spec.get("kind")
+            assert kind in known_kinds(), f"{page}:{line}: stage {stage!r} has no known kind ({kind!r})"
+            params = {k: v for k, v in spec["params"].items() if not (isinstance(v, str) and "${" in v)}
+            validate(params, load_kind(kind).params_schema, prefix=("stages", stage, "params"))
+            checked.append(f"stage {stage}")
+    except UsageError as e:
+        pytest.fail(f"{page}:{line}: the example does not validate: {e}")
+    if not checked:
+        pytest.skip(f"{page}:{line}: a fragment neither labelled with a file of EXAMPLE_SCHEMAS nor a stage")
+
+
+def test_every_pipeline_is_in_the_pipelines_guide():
+    """The pipelines guide lists every pipeline the repository ships (an unlisted one is one a user never finds)."""
+    guide = (ROOT / "docs/guides/pipelines.md").read_text()
+    missing = [p.name for p in sorted((ROOT / "pipelines").glob("*.yaml")) if f"`pipelines/{p.name}`" not in guide]
+    assert not missing, f"docs/guides/pipelines.md does not list: {missing}"
