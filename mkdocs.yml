@@ -57,5 +57,6 @@ nav:
       - Training: benchmarks/train.md
       - One training step: benchmarks/train-kernels.md
       - INT8 recipes: benchmarks/int8.md
+      - Monocular ranging: benchmarks/ranging.md
       - Pre-label corrections: benchmarks/prelabel.md
   - Contributing: contributing.md

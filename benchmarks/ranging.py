@@ -6,7 +6,8 @@ Table 9: mean relative error |d_real - d_mea| / d_real per range and lens.
 
 The flights and the methods (truth, labelimg, yaw, sim-*, model-*, zoom-*, *-cal) are described in
 dsops/deploy/ranging_eval.py, which measures them; this script prints its table. The same run is the range_eval
-stage (schemas/stage-range-eval.schema.json); pipelines/ranging.yaml trains the README's detector and runs it:
+stage (schemas/stage-range-eval.schema.json); pipelines/ranging.yaml trains the detector of
+benchmarks/results/ranging-synth.json and runs it:
 
     dsops run pipelines/ranging.yaml
 

@@ -1,4 +1,5 @@
-# The README's ranging table ("Detect, track, range": monocular ranging as in the paper's Table 9) in one command:
+# The ranging benchmark (benchmarks/results/ranging-synth.json, the docs' Benchmarks > Monocular ranging: monocular
+# ranging as in the paper's Table 9) in one command:
 #
 #   dsops run pipelines/ranging.yaml                 # outputs, lock file and logs in ./work/ranging/
 #   cat work/ranging/range_eval/table.txt            # the table (report.json: schemas/range-eval.schema.json)
@@ -6,7 +7,7 @@
 # synth: the two data sets of pipelines/train/ranging-synth640.yaml's header (2400 renders of the `synth` camera,
 # 1920x1080, 12 mm; 1400 at random pose, 1000 facing the camera) -> ingest -> split (train 2030 / val 130 /
 # test 240) -> train: ADG-YOLO at 640 with that recipe -> range_eval: benchmarks/ranging.py --refine --calibrate 8
-# on the trained run (its best.pt). The README's rows are the table's columns: exact boxes = truth, simulated
+# on the trained run (its best.pt). The results file's rows are the table's columns: exact boxes = truth, simulated
 # detector + EKF = sim-ekf, raw boxes = model-raw, EKF with size velocity = model-ekf-sv, --refine = zoom-raw /
 # zoom-ekf-sv, f/s calibrated from 8 frames = zoom-cal.
 #
@@ -14,7 +15,7 @@
 # name the CPU; bf16 at that rate points to one with AMX). Run end to end 2026-12-17 on a 2-core AMD EPYC without
 # AMX (fp32), fresh clone, exit 0: 2 h 32 min in all. synth_random 104 s, synth_fixed 75 s, ingest 31 s, split
 # 0.5 s, train 8502 s (epochs 1-5 at 3.0-3.3 img/s, 6-11 at 2.2-2.5 img/s with nothing else running: the machine
-# slowed), range_eval 418 s. That fp32 model's table is in the README (zoom-raw 2.73 % / 2.80 %, against the bf16
+# slowed), range_eval 418 s. That fp32 model's table is in benchmarks/results/ranging-synth.json (zoom-raw 2.73 % / 2.80 %, against the bf16
 # model's 0.98 % / 2.23 %). tests/pipeline/test_ranging_pipeline.py checks that the stages are the recipe header's
 # commands and the recipe file's settings, and (shrunk to 24 small images) that its data stages write the same
 # manifest and split versions as those commands.
@@ -114,7 +115,7 @@ stages:
 
   range_eval:
     kind: range_eval
-    description: the README's ranging table - benchmarks/ranging.py --model RUN/best.pt --refine --calibrate 8
+    description: the ranging benchmark's table - benchmarks/ranging.py --model RUN/best.pt --refine --calibrate 8
     inputs:
       model: train.run         # the run folder: its best.pt
     params:                    # schemas/stage-range-eval.schema.json; flights: the six of the table (default)

@@ -457,6 +457,26 @@ def _quickstart_file(path: Path, d: dict) -> str:
     return "\n".join(out)
 
 
+def _ranging_file(path: Path, d: dict) -> str:
+    paper = d["paper"]
+    out = [f"### {path.stem}\n", d["note"] + "\n",
+           f"The paper: {paper['near_pct']:.2f} % (0.5-5 m), {paper['far_pct']:.2f} % (2-50 m).\n"]
+    for run in d["runs"]:
+        took = (f"; pipeline {run['pipeline_s']} s" if run.get("pipeline_s") else "") + \
+            (f", training {run['train_s']} s" if run.get("train_s") else "")
+        ms = run.get("detector_ms") or {}
+        out += [f"#### {run['model']}\n",
+                f"- machine: {run['machine']}; date: {run['date']}"
+                + (f"; commit `{run['commit']}`" if run.get("commit") else "") + took,
+                f"- detector time per frame: {ms.get('whole_frame', '?')} ms whole frame, "
+                f"{ms.get('refined', '?')} ms with one refined target" if ms else "",
+                f"- results file: `benchmarks/results/{path.name}`\n",
+                f"```console\n$ {run['command']}\n```\n",
+                table(["boxes from", "0.5-5 m (%)", "2-50 m (%)"],
+                      [[r["boxes"], fmt(r["near_pct"], 2), fmt(r["far_pct"], 2)] for r in run["rows"]], "lrr")]
+    return "\n".join(line for line in out if line != "")
+
+
 BENCHMARKS = {
     # page -> (title, intro, file glob, renderer)
     "quickstart": ("The quickstart", "End-to-end runs of `pipelines/quickstart.yaml` from a fresh clone.",
@@ -477,6 +497,9 @@ BENCHMARKS = {
              "random, so `default` rows of files from then are random draws; `default-stratified` is today's "
              "default.", "int8_recipes*.json",
              _int8_file),
+    "ranging": ("Monocular ranging", "`benchmarks/ranging.py` (the `range_eval` stage kind, `pipelines/ranging.yaml` "
+                "from nothing): distance by similar triangles from the detector's boxes on rendered approaches, "
+                "as the paper's Table 9 measures it.", "ranging-*.json", _ranging_file),
     "prelabel": ("Pre-label corrections", "`benchmarks/prelabel.py`: how much correction a model's pre-labels need.",
                  "prelabel-*.json", _prelabel_file),
 }

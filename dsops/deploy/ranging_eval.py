@@ -23,7 +23,7 @@ drone first fits in 90 % of the frame width (the covered range is reported). The
 ``evaluate_ranging`` returns the report (schemas/range-eval.schema.json); ``table_lines`` is the table
 benchmarks/ranging.py prints and the range_eval stage writes; ``plot_ranging`` draws the error per distance band
 per method. A detector for the model-* columns must see drones from ~17 px to ~580 px wide after the letterbox
-(1920x1080 frames shrink 3x at imgsz 640): the one measured in the README is trained by pipelines/ranging.yaml.
+(1920x1080 frames shrink 3x at imgsz 640): the one measured in benchmarks/results/ranging-synth.json is trained by pipelines/ranging.yaml.
 """
 from __future__ import annotations
 
