@@ -1,5 +1,6 @@
 """pipelines/ranging.yaml is the recipe of the ranging benchmark (benchmarks/results/ranging-synth.json): the
-commands in the header of pipelines/train/ranging-synth640.yaml (which trained the measured detector) and that file's settings.
+commands in the header of pipelines/train/ranging-synth640.yaml (which trained the measured detector) and that
+file's settings.
 
 The whole pipeline trains for 88 min or more; these tests check what it will do without running it: its plan, the
 train and range_eval params against the recipe, and - shrunk to a few small images - that its data stages write
