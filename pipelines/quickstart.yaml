@@ -81,7 +81,8 @@ stages:
       model: adg-yolo
       imgsz: 320
       # 574 frames seen 15 times rather than 288 seen 30 times: the same 540 steps (optimizer auto -> AdamW) in the
-      # same time, and the deployed model no longer takes a cloud for a drone (README, the deploy table)
+      # same time, and the deployed model no longer takes a cloud for a drone (measured when this recipe was
+      # chosen; no results file keeps that run)
       epochs: 15
       batch: 16
       nbs: 16                  # no gradient accumulation: more steps for a short schedule
@@ -131,7 +132,8 @@ stages:
       refine: true
       size_velocity: true      # the approach shrinks the box 7x in 2 s; the paper's random-walk size lags that ramp
       # both flights once per seed (background, drone build, elevation, light), scores pooled: one seed is one draw
-      # of those, and one model's range error spans 2.7-11.7 % over seeds 0-5 (README)
+      # of those, and one measured model's range error spans 2.7-11.7 % over seeds 0-5 (no results file keeps
+      # that run)
       seeds: [0, 1, 2]
     outputs:
       report: deploy_eval/report.json

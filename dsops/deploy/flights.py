@@ -4,9 +4,9 @@ Two flights (dsops/synth): an axial approach (one drone along the optical axis, 
 crossing pass (two drones of one class on one image row, at ``crossing_m`` = near, far metres; mid-way the near one
 hides part of the far one), flown once per seed of ``seeds``: a seed draws the background, the drone's build, its
 elevation and lighting, and one pair of flights is one draw of those, so the scores pool over several seeds (one
-model's range error spans 2.7-11.7 % across seeds 0-5, README). Each goes through ``detect_stream``
-(dsops/deploy/detect.py, its default reporting: tracks measured in the frame, and tracks hidden behind another's
-measured box) and is scored per frame against the rendered truth:
+measured quickstart model's range error spans 2.7-11.7 % across seeds 0-5; no results file keeps that run). Each
+goes through ``detect_stream`` (dsops/deploy/detect.py, its default reporting: tracks measured in the frame, and
+tracks hidden behind another's measured box) and is scored per frame against the rendered truth:
 
   detection rate   true drones matched by a reported object (IoU >= ``iou_match``, one to one) / true drones
   extra per true   reported objects matched to no true drone / true drones
