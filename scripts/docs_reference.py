@@ -276,9 +276,8 @@ def stages_page() -> str:
     for kind in known_kinds():
         k = load_kind(kind)
         params = f"[`{k.params_schema}`](files.md#schema-{k.params_schema})" if k.params_schema else ""
-        ins = ", ".join(f"`{i}`" for i in k.inputs) + "".join(f", `{i}` (optional)" for i in k.optional_inputs)
-        if k.extra_inputs:
-            ins += (", " if ins else "") + "any other name (one per source)"
+        ins = ", ".join([*(f"`{i}`" for i in k.inputs), *(f"`{i}` (optional)" for i in k.optional_inputs),
+                         *(["any other name (one per source)"] if k.extra_inputs else [])]) or "none"
         outs = ", ".join(f"`{n}` (`{d}`)" for n, d in k.outputs.items())
         rows.append([f"`{kind}`", k.description.split("\n\n")[0].replace("\n", " "), ins, outs, params])
     out.append(table(["kind", "what it does", "inputs", "outputs (default name)", "params"], rows))
