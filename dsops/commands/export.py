@@ -24,9 +24,11 @@ to cover classes, box sizes and brightness (--calib-strategy stratified; on five
 draws within 0.5 mAP50 point of FP32, where the paper's random draw, --calib-strategy random, missed once by 0.52).
 ONNX Runtime: each SiLU runs in float on the dequantized convolution output and is rounded once, at its output,
 as the NPU's fused Conv+SiLU is (--ort-silu float); ORT's own default rounds the pre-activation, the sigmoid and
-the product, which made fp32-trained models lose 1-2 mAP50 points. Both backends: the last convolution of each box
-and class branch of the head, and the sigmoid / sum after it, stay in float (--ort-keep-float / --rknn-keep-float
-head: 6 convolutions, under 1 % of the weights and 2 % of the compute of ADG-YOLO).
+the product, which (with every other node in INT8 too) cost the one fully trained fp32 model measured 5.3-5.6
+mAP50 points and half-trained ones under 1 (benchmarks/results/int8_recipes-amd-epyc.json, recipe all-int8).
+Both backends: the last convolution of each box and class branch of the head, and the sigmoid / sum after it,
+stay in float (--ort-keep-float / --rknn-keep-float head: 6 convolutions, under 1 % of the weights and 2 % of the
+compute of ADG-YOLO).
 
 The gate: ΔmAP50 of each INT8 model against FP32 comes with a paired bootstrap interval over the test images
 (--bootstrap resamples, 95 %). An INT8 model fails, and the command exits 1, when it loses more than
