@@ -35,9 +35,12 @@ required param left unset is an error (exit 2). The lock records each stage's re
     epochs: {default: 50}
   stages:
     ingest:
+      kind: ingest
       inputs:
         own: ${data}
     train:
+      kind: train
+      inputs: {manifest: ingest.manifest}
       params: {epochs: "${epochs}"}                           # quoted inside { }
 
 examples:
