@@ -38,6 +38,7 @@ required param left unset is an error (exit 2). The lock records each stage's re
       kind: ingest
       inputs:
         own: ${data}
+      params: {name: own}
     train:
       kind: train
       inputs: {manifest: ingest.manifest}

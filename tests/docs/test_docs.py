@@ -392,6 +392,13 @@ def yaml_examples():
 YAML_CASES = list(yaml_examples())
 
 
+def fill(value, doc: dict):
+    """A stage param written as exactly "${name}" becomes the pipeline param's default, as `dsops run` fills it."""
+    m = re.fullmatch(r"\$\{(\w+)\}", value) if isinstance(value, str) else None
+    declared = (doc.get("params") or {}).get(m.group(1)) if m and isinstance(doc.get("params"), dict) else None
+    return declared["default"] if isinstance(declared, dict) and "default" in declared else value
+
+
 @pytest.mark.parametrize("page,line,name,doc", YAML_CASES, ids=[f"{c[0]}:{c[1]}" for c in YAML_CASES])
 def test_yaml_examples_match_their_schemas(page, line, name, doc):
     from dsops.core.errors import UsageError
@@ -408,11 +415,12 @@ def test_yaml_examples_match_their_schemas(page, line, name, doc):
             checked.append("pipeline")
         stages = doc.get("stages", doc) if isinstance(doc, dict) else {}
         for stage, spec in (stages.items() if isinstance(stages, dict) else []):
-            if not isinstance(spec, dict) or "params" not in spec:
+            if not isinstance(spec, dict) or not {"kind", "params", "inputs"} & set(spec):
                 continue
             kind = spec.get("kind")
             assert kind in known_kinds(), f"{page}:{line}: stage {stage!r} has no known kind ({kind!r})"
-            params = {k: v for k, v in spec["params"].items() if not (isinstance(v, str) and "${" in v)}
+            params = {k: fill(v, doc) for k, v in (spec.get("params") or {}).items()}
+            params = {k: v for k, v in params.items() if not (isinstance(v, str) and "${" in v)}
             validate(params, load_kind(kind).params_schema, prefix=("stages", stage, "params"))
             checked.append(f"stage {stage}")
     except UsageError as e:
@@ -426,3 +434,32 @@ def test_every_pipeline_is_in_the_pipelines_guide():
     guide = (ROOT / "docs/guides/pipelines.md").read_text()
     missing = [p.name for p in sorted((ROOT / "pipelines").glob("*.yaml")) if f"`pipelines/{p.name}`" not in guide]
     assert not missing, f"docs/guides/pipelines.md does not list: {missing}"
+
+
+def _whole_pipeline(doc) -> bool:
+    """An example that is a whole pipeline: `stages:` whose every input is another stage's output or a ${param}."""
+    if not isinstance(doc, dict) or not isinstance(doc.get("stages"), dict):
+        return False
+    names = set(doc["stages"])
+    inputs = [v for s in doc["stages"].values() for v in ((s or {}).get("inputs") or {}).values()]
+    return all(isinstance(v, str) and (v.startswith("${") or v.split(".")[0] in names) for v in inputs)
+
+
+PIPELINE_CASES = [c for c in YAML_CASES if _whole_pipeline(c[3])]
+
+
+@pytest.mark.parametrize("page,line,name,doc", PIPELINE_CASES, ids=[f"{c[0]}:{c[1]}" for c in PIPELINE_CASES])
+def test_pipeline_examples_load(page, line, name, doc, tmp_path):
+    """A whole pipeline in a page loads as `dsops run --dry-run` loads it (kinds, inputs, params, ${params}), each
+    required param set to an empty folder."""
+    import subprocess
+
+    import yaml
+
+    (tmp_path / "p.yaml").write_text(yaml.safe_dump(doc))
+    (tmp_path / "folder").mkdir()
+    required = [k for k, v in (doc.get("params") or {}).items() if not (isinstance(v, dict) and "default" in v)]
+    cmd = [sys.executable, "-m", "dsops", "run", "p.yaml", "--dry-run", *(a for k in required for a in
+                                                                          ("--set", f"{k}=folder"))]
+    r = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, f"{page}:{line}: the example does not load:\n{r.stdout}{r.stderr}"
