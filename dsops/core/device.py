@@ -23,8 +23,9 @@ def resolve_precision(precision: str, device: torch.device, recorded: str | None
     """auto: bf16 autocast on GPUs with native bf16 (compute capability >= 8.0: A100, RTX 30xx / 40xx, H100), fp16
     AMP with a loss scaler on older ones (V100, T4: ``torch.cuda.is_bf16_supported()`` says yes there too, but
     emulates it slowly), bf16 autocast on CPUs with bf16 in hardware (AMX or AVX512_BF16: on a 2-core AMD EPYC Zen 5,
-    DroneNet at 320 px, 56 img/s against fp32's 43 with the same mAP; README), else fp32 (emulated bf16 is about 7x
-    slower than fp32 on an AVX2 Zen 3). The training device is asked, not the current one.
+    DroneNet at 320 px, 56 img/s against fp32's 43 with the same mAP;
+    benchmarks/results/train-vs-ultralytics-amd-epyc-zen5-e10.json), else fp32 (emulated bf16 is about 7x slower
+    than fp32 on an AVX2 Zen 3). The training device is asked, not the current one.
 
     ``recorded``: the precision a resumed run trained with; auto keeps it where this device can run it, so a resume
     on another machine continues in the same arithmetic."""
