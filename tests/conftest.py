@@ -101,5 +101,5 @@ def rknn_py() -> Path:
     p = rknn_python()
     if p is None:
         pytest.skip("no RKNN Toolkit 2 environment: run `dsops rknn setup` (CI builds or restores "
-                    ".dsops/rknn-env) or set DSOPS_RKNN_PYTHON")
+                    "VENV/dsops-rknn-env) or set DSOPS_RKNN_PYTHON")
     return p

@@ -9,8 +9,8 @@ NAME = "rknn"
 HELP = "create or inspect the isolated RKNN Toolkit 2 environment used by `dsops export int8`"
 DESCRIPTION = """RKNN Toolkit 2 pins numpy <= 1.26 and onnx <= 1.18, so it lives in its own virtual environment.
 
-  dsops rknn setup                       # .dsops/rknn-env (or $DSOPS_RKNN_ENV), rknn-toolkit2 2.5.0
-  dsops rknn setup --version 2.3.2 --env .dsops/rknn-env-2.3.2
+  dsops rknn setup                       # VENV/dsops-rknn-env (or $DSOPS_RKNN_ENV), rknn-toolkit2 2.5.0
+  dsops rknn setup --version 2.3.2 --env ~/rknn-env-2.3.2
   dsops rknn info
 
 setup downloads ~125 MB from PyPI (toolkit 38 MB, opencv 50 MB, onnx, onnxruntime) plus torch, which pip takes
@@ -23,7 +23,8 @@ def add_arguments(parser) -> None:
 
     sub = parser.add_subparsers(dest="rknn_command", metavar="ACTION", required=True)
     s = sub.add_parser("setup", help="create the environment (reused if it already matches)")
-    s.add_argument("--env", help="folder of the environment (default .dsops/rknn-env or $DSOPS_RKNN_ENV)")
+    s.add_argument("--env", help="folder of the environment (default: dsops-rknn-env in the venv dsops runs from, "
+                                 "or $DSOPS_RKNN_ENV)")
     s.add_argument("--version", default=DEFAULT_VERSION, help=f"rknn-toolkit2 version (default {DEFAULT_VERSION})")
     s.add_argument("--python", help="base interpreter for the venv, Python 3.8-3.12 (default: this one's base)")
     s.add_argument("--torch", dest="torch_requirement",

@@ -119,7 +119,7 @@ def _fix_for(step: str | None) -> str:
         "config": "check the target platform and quantization settings against the toolkit version",
         "load_onnx": "re-export the ONNX model (`dsops export onnx --head rknn`) with a static 1x3xHxW input",
         "build": "an operator the NPU compiler rejects, or an unreadable calibration set; see the log above; "
-                 "try the other toolkit version (`dsops rknn setup --version 2.3.2 --env .dsops/rknn-env-2.3.2`)",
+                 "try the other toolkit version (`dsops rknn setup --version 2.3.2 --env ~/rknn-env-2.3.2`)",
         "export_rknn": "check that the output folder is writable and has space",
         "init_runtime": "the host simulator failed to start; rebuild the environment (`dsops rknn setup --force`)",
         "inference": "the simulator rejected an input; inputs must be (1, 3, imgsz, imgsz) uint8",

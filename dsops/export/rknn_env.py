@@ -1,8 +1,9 @@
 """The isolated environment RKNN Toolkit 2 runs in, and how to find its interpreter.
 
 The toolkit cannot share dsops' environment: it pins numpy <= 1.26, onnx <= 1.18 and (on paper) torch <= 2.4. So
-dsops keeps a separate venv (``dsops rknn setup``; default ``.dsops/rknn-env`` under the working directory, or
-``$DSOPS_RKNN_ENV``) and talks to it only through a subprocess, a job file and a result file (rknn_convert.py).
+dsops keeps a separate venv (``dsops rknn setup``; default: ``dsops-rknn-env`` inside the environment dsops is
+installed in, so every working folder finds it; outside a virtual environment ``$XDG_DATA_HOME/dsops/rknn-env``,
+else ``~/.local/share/dsops/rknn-env``; ``$DSOPS_RKNN_ENV`` overrides both) and talks to it only through a subprocess, a job file and a result file (rknn_convert.py).
 A user may instead point at any interpreter that already has rknn-toolkit2 (``--rknn-python``).
 
 Setup is the one place dsops installs packages, and only when a user or CI asks for it.
@@ -20,7 +21,6 @@ from dsops.core.errors import DataError, UsageError
 from dsops.core.io import atomic_write_json
 
 ENV_VAR = "DSOPS_RKNN_ENV"
-DEFAULT_ENV = Path(".dsops") / "rknn-env"
 MARKER = "dsops-rknn-env.json"
 # 2.5.0 and 2.3.2 both build the rknn-head ADG-YOLO and YOLO11n graphs here and give the same simulator outputs
 # (cosine, mAP) on a trained model; Ultralytics pins < 2.5 for its decoded-head YOLO11 graph (rknn-toolkit2 issue
@@ -67,8 +67,16 @@ def default_torch_requirement() -> str:
         return "torch"
 
 
+def default_env() -> Path:
+    """Per install inside a virtual environment (removing the venv removes it too), else per user."""
+    if sys.prefix != sys.base_prefix:
+        return Path(sys.prefix) / "dsops-rknn-env"
+    data = os.environ.get("XDG_DATA_HOME") or Path.home() / ".local" / "share"
+    return Path(data) / "dsops" / "rknn-env"
+
+
 def env_path(path: str | os.PathLike | None = None) -> Path:
-    return Path(path or os.environ.get(ENV_VAR) or DEFAULT_ENV).absolute()
+    return Path(path or os.environ.get(ENV_VAR) or default_env()).absolute()
 
 
 def env_python(env: Path) -> Path:
