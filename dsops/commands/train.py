@@ -11,9 +11,17 @@ DESCRIPTION = """\
 Train on the manifest's train split, validate on its val split every epoch (COCO mAP through the deployment path),
 and write a run folder: run.json (config, manifest and split hashes, augmentation pipeline, versions, device,
 precision, seed), results.csv, last.pt / best.pt (fitness 0.1 mAP50 + 0.9 mAP50-95), train.log and plots.
-Defaults are the paper's (schemas/train-config.schema.json); --config YAML and flags override them.
+Defaults are the paper's (schemas/train-config.schema.json); --config YAML and flags override them. Before epoch 1
+the run times the network and prints what the whole schedule will take; every epoch line ends with its ETA.
+
+Recipes fill the schedule keys you leave unset (imgsz, nbs, close_mosaic, warmup_epochs). paper: 640 px, nbs 64,
+close_mosaic 10, 3 warm-up epochs, the paper's 500 epochs (a GPU's schedule: hours to days on a CPU). budget (what
+--time-budget picks): ends within the budget with the best model it allows: the smallest input size that keeps
+90 % of your boxes >= 12 px, an optimizer step every batch, mosaic-off and warm-up spans scaled to the epochs
+that fit. --recipe paper --time-budget S keeps the paper's keys and only fits the epochs.
 
 examples:
+  dsops train data/split.jsonl --out runs/mine --time-budget 1800    # your own folder on a CPU: done in 30 min
   dsops train data/split.jsonl --out runs/adg --model adg-yolo --imgsz 320 --epochs 30
   dsops train data/split.jsonl --out runs/adg --config train.yaml
   dsops train data/split.jsonl --out runs/adg --resume          # continue a killed run
@@ -28,10 +36,13 @@ def add_arguments(p) -> None:
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its last.pt")
     p.add_argument("--model", help="adg-yolo | adg-yolo-c3ghost | adg-yolo-adown | yolo11n | yolov8n")
     p.add_argument("--scale")
-    p.add_argument("--imgsz", type=int)
+    p.add_argument("--imgsz", type=int, help="input side (default: the recipe's; paper 640)")
     p.add_argument("--epochs", type=int)
     p.add_argument("--time-budget", type=float, dest="time_budget",
-                   help="seconds of training: epochs become as many as fit (re-estimated after each epoch)")
+                   help="seconds of training, validation included: epochs become as many as fit (estimated before "
+                        "epoch 1, re-estimated after each) and the recipe auto becomes budget")
+    p.add_argument("--recipe", choices=("auto", "paper", "budget"),
+                   help="what fills the unset schedule keys (default auto: budget with --time-budget, else paper)")
     p.add_argument("--batch", type=int, help="global batch size (split over torchrun processes)")
     p.add_argument("--lr0", type=float)
     p.add_argument("--workers", type=int)
@@ -60,7 +71,7 @@ def add_arguments(p) -> None:
     add_json_flag(p)
 
 
-OVERRIDES = ("model", "scale", "imgsz", "epochs", "time_budget", "batch", "lr0", "workers", "device", "threads", "precision", "augment", "seed",
+OVERRIDES = ("model", "scale", "imgsz", "epochs", "time_budget", "recipe", "batch", "lr0", "workers", "device", "threads", "precision", "augment", "seed",
              "max_train_images", "subset", "close_mosaic", "cache", "allocator", "compile", "weights", "exclude_unreviewed")
 
 

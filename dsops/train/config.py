@@ -18,23 +18,27 @@ class TrainConfig:
     model: str = "adg-yolo"
     scale: str | None = None
     weights: str | None = None         # start from this checkpoint's EMA weights (fine-tuning); same network
-    imgsz: int = 640
+    imgsz: int | None = None           # None: the recipe's (paper: 640; budget: from the data's box sizes)
     train_split: str = "train"
     val_split: str = "val"
     subset: str | None = None          # train / validate on one subset only ("custom" | "generalization")
     max_train_images: int | None = None  # first N training samples (benchmarks, quick runs)
     augment: str | None = None         # pipeline YAML; None = pipelines/augment/default.yaml
     mosaic: float = 1.0                # probability of a 4-image mosaic per training image
-    close_mosaic: int = 10             # mosaic off for the last N epochs
+    close_mosaic: int | None = None    # mosaic off for the last N epochs; None: the recipe's (paper: 10)
     cache: bool | None = None          # keep decoded, resized images in RAM; None (auto): when they fit in a quarter
                                        # of the free memory (the same numbers either way, only faster)
     exclude_unreviewed: bool = False   # leave out images whose pre-labels nobody reviewed (dsops prelabel): their
                                        # untouched model boxes (and missed drones) would be trained on as truth
     # schedule
+    recipe: str = "auto"               # fills the schedule keys left unset (dsops.train.schedule): "paper" (the
+                                       # paper's, GPU-sized), "budget" (fits time_budget), "auto": budget when
+                                       # time_budget is set, else paper
     epochs: int = 500
     time_budget: float | None = None   # seconds: train as many epochs as fit (re-estimated after each; epochs moves)
     batch: int = 16                    # global batch (split over DDP ranks)
-    nbs: int = 64                      # nominal batch: gradients accumulate to it, weight decay scales with it
+    nbs: int | None = None             # nominal batch: gradients accumulate to it, weight decay scales with it;
+                                       # None: the recipe's (paper: 64; budget: batch, a step every batch)
     optimizer: str = "auto"            # "auto" | "SGD" | "AdamW"; auto: AdamW (lr fitted to the class count) for runs
                                        # of <= 10000 optimizer steps, SGD (the paper's recipe) above (dsops.train.optim)
     lr0: float = 0.01
@@ -42,7 +46,7 @@ class TrainConfig:
     momentum: float = 0.937
     nesterov: bool = True
     weight_decay: float = 5e-4         # on conv / linear weights only (not BN, not biases)
-    warmup_epochs: float = 3.0
+    warmup_epochs: float | None = None  # None: the recipe's (paper: 3; budget: a tenth of the epochs that fit)
     warmup_momentum: float = 0.8
     warmup_bias_lr: float = 0.1
     clip_grad: float = 10.0            # max gradient norm

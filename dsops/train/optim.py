@@ -11,6 +11,7 @@ import torch
 from torch import nn
 
 from dsops.train.config import TrainConfig
+from dsops.train.schedule import PAPER
 
 
 # optimizer: auto. Below this many optimizer steps AdamW, above it SGD (Ultralytics' rule and threshold). Measured
@@ -52,7 +53,8 @@ def resolve_optimizer(cfg: TrainConfig, train_images: int, nc: int) -> Optimizer
     """auto: SGD with the config's lr0 / momentum (defaults: the paper's) when the run plans more than
     AUTO_SGD_ABOVE_STEPS optimizer steps; below, AdamW with lr auto_adamw_lr(nc), beta1 0.9 and no bias warm-up
     (a bias lr of 0.1 would throw Adam's first steps far off), in place of the config's lr0 / momentum."""
-    steps = math.ceil(train_images / max(cfg.batch, cfg.nbs)) * cfg.epochs
+    nbs = cfg.nbs if cfg.nbs is not None else PAPER["nbs"]  # unset outside a trainer (which fills it first)
+    steps = math.ceil(train_images / max(cfg.batch, nbs)) * cfg.epochs
     if cfg.optimizer != "auto":
         return OptimizerChoice(cfg.optimizer, cfg.lr0, cfg.momentum, cfg.warmup_bias_lr, steps, "asked for")
     if steps > AUTO_SGD_ABOVE_STEPS:

@@ -8,6 +8,7 @@ scheduler and every RNG state. Resuming a killed run therefore redoes the interr
 from __future__ import annotations
 
 import contextlib
+import math
 import multiprocessing
 import os
 import random
@@ -36,6 +37,7 @@ from dsops.train import distributed as D
 from dsops.train import plots
 from dsops.models.checkpoint import read_checkpoint, save_checkpoint
 from dsops.train.rng import rng_state, set_rng_state
+from dsops.train import schedule
 from dsops.train.config import TrainConfig
 from dsops.train.ema import ModelEMA, unwrap
 from dsops.train.loss import DetectionLoss, LossGains
@@ -149,6 +151,9 @@ class Trainer:
                              fix="pass --resume to continue it, or choose a new --out folder")
         self.cfg, self.progress = cfg, progress
         self.weights_from = None
+        self.recipe = schedule.resolve_recipe(cfg.recipe, cfg.time_budget)
+        self.chosen: dict[str, dict] = {}   # schedule keys the recipe filled: {key: {value, rule}}
+        self.estimate: schedule.Estimate | None = None
         self.notes: list[str] = []  # logged when the run starts
         self.dist, self.device = D.init_distributed(resolve_device(cfg.device), cfg.dist_timeout)
         if cfg.batch % self.dist.world:
@@ -192,7 +197,12 @@ class Trainer:
         if not train:
             raise DataError(f"manifest has no samples in split {cfg.train_split!r}"
                             + (f" of subset {cfg.subset!r}" if cfg.subset else ""), file=str(self.manifest_path),
-                            fix="run `dsops split` first, or set train_split")
+                            fix=f"split it: `dsops split {self.manifest_path} -o SPLIT.jsonl`, then train on "
+                                "SPLIT.jsonl (or set train_split)")
+        if cfg.imgsz is None:  # in place, like epochs under a time budget: checkpoints and resumes see the value
+            cfg.imgsz, rule = ((schedule.PAPER["imgsz"], "the paper's") if self.recipe == "paper"
+                               else schedule.auto_imgsz(train))
+            self.chosen["imgsz"] = {"value": cfg.imgsz, "rule": rule}
         if len(train) < cfg.batch and (self.dist.enabled or cfg.compile):
             # DDP: a rank without a batch would skip the collectives the others wait in, and the job would hang;
             # compile drops the ragged batch, which would leave no batch at all.
@@ -253,6 +263,7 @@ class Trainer:
                 model, device_ids=[self.device.index] if self.device.type == "cuda" else None)
         if cfg.compile:  # fuses BatchNorm + SiLU and the other memory-bound steps (train step only; EMA stays eager)
             self.model = torch.compile(self.model)
+        self._plan_schedule(model)
         self.accumulate = max(round(cfg.nbs / cfg.batch), 1)
         wd = cfg.weight_decay * cfg.batch * self.accumulate / cfg.nbs
         recorded = self.resume_ckpt["run"].get("optimizer") if self.resume_ckpt is not None else None
@@ -266,6 +277,37 @@ class Trainer:
         self.scaler = torch.amp.GradScaler("cuda", enabled=self.precision == "fp16")
         self.loss_fn = DetectionLoss(len(self.names), unwrap(self.model).stride.tolist(), unwrap(self.model).reg_max,
                                      LossGains(cfg.box, cfg.cls, cfg.dfl), topk=cfg.topk).to(self.device)
+
+    def _plan_schedule(self, model: nn.Module) -> None:
+        """Time the real network (fresh runs), fit epochs to a time budget, fill the recipe's schedule keys the
+        config left unset, and say what the whole run will take."""
+        cfg = self.cfg
+        if self.resume_ckpt is None:
+            # every rank times its share (SyncBatchNorm's forward and backward are collectives: one rank alone
+            # would wait for the others forever); the main rank's time stands for all
+            step_s = D.broadcast_object(schedule.measure_step(
+                model, cfg.imgsz, self.local_batch, self.device, self.precision, self.channels_last), self.dist)
+            self.estimate = schedule.Estimate(step_s, self.local_batch, math.ceil(len(self.train_set) / cfg.batch),
+                                              len(self.val_samples), cfg.val_interval)
+            if cfg.time_budget:
+                cfg.epochs = self.estimate.epochs_within(cfg.time_budget)
+        keys = (schedule.budget_schedule(cfg.epochs, cfg.batch) if self.recipe == "budget"
+                else {k: v for k, v in schedule.PAPER.items() if k != "imgsz"})
+        for key, value in keys.items():
+            if getattr(cfg, key) is None:
+                setattr(cfg, key, value)
+                self.chosen[key] = {"value": value, "rule": f"the {self.recipe} recipe"}
+
+    def _estimate_line(self) -> str:
+        e, cfg = self.estimate, self.cfg
+        line = (f"estimate: {cfg.epochs} epochs of {e.steps_per_epoch} steps, "
+                f"{schedule.fmt_duration(e.epoch_s)} an epoch"
+                + (f" + {schedule.fmt_duration(e.val_s)} validation every {cfg.val_interval}" if e.val_images else "")
+                + f" = {schedule.fmt_duration(e.run_s(cfg.epochs))} (a timed fwd+bwd of {e.step_images} images: "
+                  f"{e.step_s:.2f} s)")
+        if cfg.time_budget:
+            return line + f"; fits the time budget of {schedule.fmt_duration(cfg.time_budget)}"
+        return line + "; --time-budget SECONDS fits the run to a time instead"
 
     def _choose_layout(self, model: nn.Module) -> None:
         from dsops.train.layout import cached_choice, resolve_channels_last
@@ -335,8 +377,18 @@ class Trainer:
                  f"({self.optim.rule})")
         for note in self.notes:
             self.log(note)
+        if self.chosen:
+            self.log(f"recipe {self.recipe}: " + ", ".join(f"{k} {v['value']} ({v['rule']})"
+                                                           for k, v in self.chosen.items()))
+        if self.estimate is not None:
+            self.log(self._estimate_line())
+        if not self.val_samples:
+            self.log(f"warning: no {cfg.val_split!r} images: nothing is validated and best.pt is the last epoch's "
+                     f"weights, not the best one's. `dsops split` carves a val split by default: split the manifest "
+                     f"again, or set val_split")
         metrics = {}
         t_start = time.time() - self.elapsed  # a resumed run's budget counts the time its earlier part took
+        t_here = time.time()
         epoch = self.start_epoch
         while epoch < cfg.epochs:  # (a time budget moves cfg.epochs)
             t0 = time.time()
@@ -364,7 +416,8 @@ class Trainer:
                 self.save(epoch, metrics, is_best or (not self.val_samples and last))
                 if self.on_checkpoint is not None:
                     self.on_checkpoint(epoch, cfg.epochs)
-                self.log(_epoch_line(row, cfg.epochs))
+                eta = (time.time() - t_here) / (epoch + 1 - self.start_epoch) * (cfg.epochs - epoch - 1)
+                self.log(f"{_epoch_line(row, cfg.epochs)}  eta {schedule.fmt_duration(eta)}")
             D.barrier(self.dist)
             epoch += 1
         if self.dist.main and cfg.plots:
@@ -393,7 +446,10 @@ class Trainer:
         self.train_set.set_epoch(epoch, mosaic_on=mosaic_on)
         self.loader.sampler.set_epoch(epoch)
         nb = len(self.loader)
-        warmup_iters = max(round(cfg.warmup_epochs * nb), 100) if cfg.warmup_epochs > 0 else 0
+        # the paper's recipe keeps Ultralytics' floor of 100 warm-up steps; a budget run on a small folder may have
+        # fewer steps than that in all, so its warm-up is the share of epochs the recipe chose and nothing more
+        floor = 100 if self.recipe == "paper" else 1
+        warmup_iters = max(round(cfg.warmup_epochs * nb), floor) if cfg.warmup_epochs > 0 else 0
         mean = torch.zeros(3, device=self.device)
         show = self.progress and self.dist.main
         # a bar on a terminal; in a log file a line a minute instead of carriage returns (the epoch line follows)
@@ -500,6 +556,8 @@ class Trainer:
             "augment": {"source": self.pipeline.source, "pipeline": self.pipeline.to_dict(),
                         "seed": self.cfg.seed, "albumentations": serialize(self.compose)},
             "optimizer": self.optim.to_dict(),
+            "schedule": {"recipe": self.recipe, "chosen": self.chosen,
+                         "estimate": self.estimate.to_dict() if self.estimate is not None else None},
             "execution": {"device": str(self.device), "device_name": _device_name(self.device),
                           "cpu": cpu_info(), "torch_cpu_capability": torch.backends.cpu.get_cpu_capability(),
                           "precision": self.precision, "channels_last": self.channels_last,
