@@ -19,7 +19,7 @@ examples:
 def add_arguments(p) -> None:
     p.add_argument("target", metavar="RUN|WEIGHTS", help="run folder (uses best.pt) or a .pt checkpoint")
     p.add_argument("--manifest", help="split manifest (default: the one the run trained on)")
-    add_split_arg(p, default="test")
+    add_split_arg(p, help="split to score (default: test, else val where the manifest has no test)")
     add_subset_arg(p)
     p.add_argument("--imgsz", type=int, help="default: the training imgsz")
     p.add_argument("--conf", type=float, default=0.001)

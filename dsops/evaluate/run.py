@@ -34,11 +34,12 @@ def manifest_of_run(weights_meta: dict, run_dir: Path) -> Path:
                      fix="pass --manifest MANIFEST.jsonl")
 
 
-def evaluate_weights(target: str | os.PathLike, *, manifest: str | os.PathLike | None = None, split: str = "test",
+def evaluate_weights(target: str | os.PathLike, *, manifest: str | os.PathLike | None = None, split: str | None = None,
                      subset: str | None = None, imgsz: int | None = None, conf: float = 0.001, iou: float = 0.7,
                      batch: int = 16, device: str = "auto", precision: str = "fp32", out_dir="run",
                      progress: bool = True, paths: dict | None = None) -> dict:
-    """Evaluate RUN (its best.pt) or a checkpoint. ``out_dir``: "run" = the run folder, None = write nothing;
+    """Evaluate RUN (its best.pt) or a checkpoint on ``split`` (None: test, else val where the manifest has no test:
+    a train/ + val/ layout). ``out_dir``: "run" = the run folder, None = write nothing;
     ``paths`` ({"json", "markdown", "predictions"}) names the three files explicitly instead."""
     from dsops.core.device import resolve_device, resolve_precision
     from dsops.models.flops import gflops, n_params
@@ -55,6 +56,8 @@ def evaluate_weights(target: str | os.PathLike, *, manifest: str | os.PathLike |
     if list(m.classes) != list(meta["names"]):
         raise UsageError(f"manifest classes {m.classes} differ from the model's {meta['names']}",
                          file=str(manifest_path), fix="evaluate on a manifest with the training classes")
+    if split is None:
+        split = "test" if m.select(split="test") or not m.select(split="val") else "val"
     samples = m.select(split=split, subset=subset)
     if not samples:
         raise UsageError(f"manifest has no samples in split {split!r}", file=str(manifest_path),
