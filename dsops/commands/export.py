@@ -56,7 +56,7 @@ def add_arguments(parser) -> None:
     q.add_argument("-o", "--output", type=Path, required=True, help="export folder to write")
     q.add_argument("--config", type=Path, help="export settings YAML (schemas/stage-export.schema.json); "
                                                "flags below override it")
-    q.add_argument("--imgsz", type=int)
+    q.add_argument("--imgsz", type=int, help="static square input side (default: the size the model was trained at)")
     g = q.add_argument_group("calibration")
     g.add_argument("--calib-count", type=int, help="calibration images (default 20)")
     g.add_argument("--calib-seed", type=int, help="seed of the draw (default 0)")
@@ -82,13 +82,14 @@ def add_arguments(parser) -> None:
     g.add_argument("--rknn-hybrid", choices=("off", "auto"), help="auto: keep sensitive layers in float16")
     g.add_argument("--rknn-keep-float", choices=("head", "none"),
                    help="head (default): the head's last convolutions run in float16 (hybrid quantization)")
-    g.add_argument("--rknn-env", help="the toolkit environment (default .dsops/rknn-env or $DSOPS_RKNN_ENV)")
+    g.add_argument("--rknn-env", help="the toolkit environment (default: dsops-rknn-env in the venv dsops runs from, or $DSOPS_RKNN_ENV)")
     g.add_argument("--rknn-python", help="an interpreter that already has rknn-toolkit2")
     g.add_argument("--rknn-timeout", type=int, help="seconds the conversion may take (default 1800)")
     g.add_argument("--rknn-analysis", action="store_true",
                    help="also run the toolkit's per-layer accuracy_analysis (rknn/error_analysis.txt)")
     g = q.add_argument_group("evaluation and gate")
-    add_split_arg(g, "--eval-split", help="default test")
+    add_split_arg(g, "--eval-split", help="default test, or val where the manifest has none (calibration images "
+                                          "are never evaluated on)")
     g.add_argument("--eval-limit", type=int, help="evaluate a seeded subset of N images (stated in the table)")
     g.add_argument("--max-map50-drop", type=float, help="mAP50 points INT8 may lose (default 1.0; see the gate above)")
     g.add_argument("--bootstrap", type=int, metavar="N",

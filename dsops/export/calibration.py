@@ -29,7 +29,9 @@ def calibration_pool(manifest: Manifest, split: str) -> list[Sample]:
     if not pool:
         splits = Counter(s.split for s in manifest.samples)
         raise DataError(f"the manifest has no {split!r} images to calibrate on (splits: {dict(splits)})",
-                        fix="run `dsops split` first, or choose another split with --calib-split")
+                        fix="split it again: `dsops split MANIFEST -o SPLIT.jsonl` carves a val split "
+                            "by default (with --keep too, when the kept split has none); or calibrate on another "
+                            "split with --calib-split")
     return pool
 
 

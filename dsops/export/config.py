@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 import copy
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields, replace
 
 from dsops.core.errors import UsageError
 
@@ -43,7 +43,7 @@ class RknnConfig:
     keep_float: str = "head"           # head: the last conv of each head branch runs in float16 (hybrid quantization)
     hybrid_cos_thresh: float = 0.98
     optimization_level: int = 3
-    env: str | None = None             # the isolated environment folder (default .dsops/rknn-env)
+    env: str | None = None             # the isolated environment folder (default: rknn_env.default_env())
     python: str | None = None          # or a user-supplied interpreter that has rknn-toolkit2
     timeout_s: int = 1800
     accuracy_analysis: bool = False    # run the toolkit's per-layer accuracy_analysis on one held-out image
@@ -51,11 +51,11 @@ class RknnConfig:
 
 @dataclass
 class ExportConfig:
-    imgsz: int = 640
+    imgsz: int | None = None           # None: the size the model was trained at (640 where its checkpoint says none)
     calib: CalibConfig = field(default_factory=CalibConfig)
     ort: OrtConfig = field(default_factory=OrtConfig)
     rknn: RknnConfig = field(default_factory=RknnConfig)
-    eval_split: str = "test"
+    eval_split: str | None = None      # None: test, or val where the manifest has no test (train/ + val/ folders)
     eval_limit: int | None = None      # None: every image of eval_split; N: a seeded subset of N (stated in the table)
     cosine_images: int = 8             # held-out images for the per-output cosine check
     min_cosine: float = 0.99
@@ -91,7 +91,7 @@ class ExportConfig:
         def bad(msg: str, fix: str):
             raise UsageError(msg, fix=fix)
 
-        if self.imgsz % 32 or self.imgsz < 64:
+        if self.imgsz is not None and (self.imgsz % 32 or self.imgsz < 64):
             bad(f"imgsz {self.imgsz} is not a multiple of 32 (>= 64)", "use e.g. 320 or 640 (the largest stride is 32)")
         if self.calib.strategy not in CALIB_STRATEGIES:
             bad(f"calibration strategy {self.calib.strategy!r}", f"use one of {', '.join(CALIB_STRATEGIES)}")
@@ -113,6 +113,25 @@ class ExportConfig:
             bad(f"RKNN hybrid {self.rknn.hybrid!r}", f"use one of {', '.join(RKNN_HYBRID)}")
         if self.eval_limit is not None and self.eval_limit < 1:
             bad(f"eval_limit {self.eval_limit} < 1", "leave it unset to evaluate the whole split")
+
+
+def resolve_for(cfg: ExportConfig, train_config: dict | None, splits: set) -> tuple[ExportConfig, list[str]]:
+    """Fill what was left to the run and the data: the input size the model was trained at, and the split to
+    evaluate on (test, else val). -> (the config with every field set, lines that say what was chosen)."""
+    notes = []
+    imgsz = cfg.imgsz
+    if imgsz is None:
+        trained = (train_config or {}).get("imgsz")
+        imgsz = int(trained or 640)
+        notes.append(f"imgsz {imgsz}: " + ("the size the model was trained at" if trained else
+                                            "the checkpoint records no training size; the paper's"))
+    eval_split = cfg.eval_split
+    if eval_split is None:
+        eval_split = "test" if "test" in splits or "val" not in splits else "val"
+        if eval_split == "val":
+            notes.append("the manifest has no test split: evaluating on val, without its calibration images "
+                         "(a held-out test split gives the fairer figure)")
+    return replace(cfg, imgsz=imgsz, eval_split=eval_split), notes
 
 
 def _sub(cls, value, key: str):

@@ -14,6 +14,7 @@ from __future__ import annotations
 import shutil
 import tempfile
 import time
+from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -26,7 +27,7 @@ from dsops.core.schema import validate
 from dsops.export import calibration, ort_int8
 from dsops.export.accuracy import (GATE_RULE, CosineAccumulator, Row, checked, format_table, gate, min_cosine,
                                    rows_with_deltas)
-from dsops.export.config import ExportConfig
+from dsops.export.config import ExportConfig, resolve_for
 from dsops.export.inputs import PreparedImage, prepare
 
 KIND = "dsops.export"
@@ -46,11 +47,15 @@ class ExportReport:
         return not self.failures
 
 
-def eval_samples(manifest: Manifest, cfg: ExportConfig) -> list:
-    pool = sorted(manifest.select(split=cfg.eval_split), key=lambda s: s.key)
+def eval_samples(manifest: Manifest, cfg: ExportConfig, calib_keys: set[str]) -> list:
+    """The evaluation images: ``cfg.eval_split`` without the calibration images (when both come from one split, a
+    model is not judged on the images its ranges were fitted to), or a seeded subset of them."""
+    pool = sorted((s for s in manifest.select(split=cfg.eval_split) if s.key not in calib_keys), key=lambda s: s.key)
     if not pool:
-        raise DataError(f"the manifest has no {cfg.eval_split!r} images to evaluate on", fix="run `dsops split`, or "
-                        "pass --eval-split val (then say so: calibration images are in it)")
+        splits = dict(Counter(s.split for s in manifest.samples))
+        raise DataError(f"the manifest has no {cfg.eval_split!r} images to evaluate on (splits: {splits})",
+                        fix="split it with a test share: `dsops split MANIFEST -o SPLIT.jsonl` (test "
+                            "and val by default), or pass --eval-split with a split it has")
     if cfg.eval_limit and cfg.eval_limit < len(pool):
         return calibration.select_random(pool, cfg.eval_limit, cfg.calib.seed)
     return pool
@@ -67,6 +72,9 @@ def export_int8(run_or_weights: Path, manifest_path: Path, out: Path, cfg: Expor
     weights, run_dir = ref_weights.weights, ref_weights.run_dir
     manifest = Manifest.read(manifest_path)
     model, meta = load_model(weights)
+    cfg, notes = resolve_for(cfg, meta.get("train_config"), {s.split for s in manifest.samples})
+    for note in notes:
+        log(f"export: {note}")
     if model.nc != len(manifest.classes):
         raise DataError(f"the model has {model.nc} classes, the manifest {len(manifest.classes)} "
                         f"({', '.join(manifest.classes)})", file=str(manifest_path),
@@ -80,8 +88,8 @@ def export_int8(run_or_weights: Path, manifest_path: Path, out: Path, cfg: Expor
     log(f"export: FP32 ONNX {fp32} ({fp32.stat().st_size / 1e6:.2f} MB, {len(names)} outputs)")
 
     calib_samples = calibration.select(manifest, cfg.calib, cfg.imgsz)
-    evals = eval_samples(manifest, cfg)
     calib_keys = {s.key for s in calib_samples}
+    evals = eval_samples(manifest, cfg, calib_keys)
     classes = manifest.classes
     post = dict(conf=cfg.conf, iou=cfg.iou, max_det=cfg.max_det)
 
@@ -90,10 +98,7 @@ def export_int8(run_or_weights: Path, manifest_path: Path, out: Path, cfg: Expor
     try:
         calib = prepare(manifest, calib_samples, cfg.imgsz, work / "calib", verify_sha256=True)
         evalp = prepare(manifest, evals, cfg.imgsz, work / "eval")
-        held = [i for i, im in enumerate(evalp) if im.key not in calib_keys][:cfg.cosine_images]
-        if not held:
-            raise DataError("no held-out evaluation image for the cosine check (all are calibration images)",
-                            fix="evaluate on the test split (--eval-split test)")
+        held = list(range(min(cfg.cosine_images, len(evalp))))  # evaluation images are never calibration images
         log(f"export: calibration {len(calib)} {cfg.calib.split} images ({cfg.calib.strategy}, seed "
             f"{cfg.calib.seed}); evaluation {len(evalp)} {cfg.eval_split} images; cosine on {len(held)} held out")
 

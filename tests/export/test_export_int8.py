@@ -20,8 +20,9 @@ pytestmark = pytest.mark.slow
 def exported(trained_run, rknn_py, tmp_path_factory):
     run, manifest, imgsz = trained_run
     out = tmp_path_factory.mktemp("export") / "exp"
-    rc = main(["export", "int8", str(run), "--manifest", str(manifest), "-o", str(out), "--imgsz", str(imgsz),
-               "--rknn-python", str(rknn_py), "--calib-seed", "7"])   # the default gate (1 point, bootstrap)
+    # no --imgsz: the export takes the size the run trained at; the default gate (1 point, bootstrap)
+    rc = main(["export", "int8", str(run), "--manifest", str(manifest), "-o", str(out),
+               "--rknn-python", str(rknn_py), "--calib-seed", "7"])
     return rc, out, manifest, imgsz
 
 
@@ -35,6 +36,7 @@ def test_all_three_models_are_written_and_described(exported):
         assert doc["artefacts"][key]["path"] == name and (out / name).stat().st_size == doc["artefacts"][key]["bytes"]
     assert [r["backend"].split()[0:2] for r in doc["results"]] == [["ONNX", "FP32"], ["ONNX", "INT8"],
                                                                     ["RKNN", "INT8"]]
+    assert doc["config"]["imgsz"] == 160 and doc["evaluation"]["split"] == "test"  # the run's size: 160 px
     assert doc["quantization"]["rknn"]["target_platform"] == "rk3588"
     assert doc["quantization"]["rknn"]["mean_values"] == [[0, 0, 0]]
     assert doc["quantization"]["rknn"]["std_values"] == [[255, 255, 255]]
@@ -115,3 +117,24 @@ def test_a_calibration_that_crushes_the_scores_fails_the_gate(trained_run, rknn_
     assert all(f.startswith(("ONNX INT8", "RKNN INT8")) for f in doc["gate"]["failures"])
     ort = next(r for r in doc["results"] if r["backend"].startswith("ONNX INT8"))
     assert ort["d_mAP50"] < -10 and ort["d_mAP50_ci"][1] < 0
+
+
+def test_a_train_val_layout_exports_and_evaluates_on_val_without_its_calibration_images(trained_run, tmp_path,
+                                                                                        capsys):
+    """Ultralytics-style train/ + val/ folders have no test split: the export says so and judges the models on
+    the val images it did not calibrate on."""
+    run, manifest, _ = trained_run
+    m = Manifest.read(manifest)
+    no_test = tmp_path / "train-val.jsonl"
+    m.with_samples([s.replace(split="train") if s.split == "test" else s for s in m.samples]).write(no_test)
+    out = tmp_path / "exp"
+    assert main(["export", "int8", str(run), "--manifest", str(no_test), "-o", str(out), "--no-rknn",
+                 "--bootstrap", "0", "--max-map50-drop", "100"]) == 0
+    assert "no test split: evaluating on val, without its calibration images" in capsys.readouterr().out
+    doc = json.loads((out / "export.json").read_text())
+    assert doc["evaluation"]["split"] == "val" and doc["evaluation"]["images"] == 24 - 20
+    calib = {c["key"] for c in doc["calibration"]["images"]}
+    assert len(calib) == 20 and set(doc["evaluation"]["cosine_images"]).isdisjoint(calib)
+    # dsops eval, given no split either, scores the val images too
+    assert main(["eval", str(run), "--manifest", str(no_test), "--out", str(tmp_path / "eval"), "--json"]) == 0
+    assert json.loads((tmp_path / "eval" / "eval-val.json").read_text())["images"] == 24
