@@ -2,7 +2,8 @@
 with the same weights as a run never stopped; a param changed in between starts it afresh, saying why.
 
 The pipeline is real and tiny: synth (24 frames of 160x120) -> ingest -> split -> train (yolo11n, 96 px, 5
-epochs, one thread, fp32, deterministic). `dsops run` runs in a child process, which the test stops once the lock
+epochs, one thread, fp32, deterministic; the layout pinned, since auto picks it by a timing probe that two fresh
+runs need not agree on). `dsops run` runs in a child process, which the test stops once the lock
 file says the train stage has checkpointed epoch 2."""
 from __future__ import annotations
 
@@ -43,7 +44,8 @@ stages:
   train:
     inputs: {{manifest: split.manifest}}
     params: {{model: yolo11n, imgsz: 96, epochs: {EPOCHS}, batch: 4, nbs: 4, workers: 0, threads: 1, val_interval: 1,
-             warmup_epochs: 0.5, close_mosaic: 1, precision: fp32, deterministic: true, seed: 3, plots: false}}
+             warmup_epochs: 0.5, close_mosaic: 1, precision: fp32, channels_last: false, deterministic: true, seed: 3,
+             plots: false}}
 """
 
 
