@@ -49,7 +49,7 @@ examples:
   dsops run pipelines/quickstart.yaml --dry-run          # what would run, and why
   dsops run pipelines/quickstart.yaml --force ingest     # rerun ingest (and whatever its outputs change)
   dsops run pipelines/quickstart.yaml --until ingest     # ingest and the stages it needs, no further
-  dsops run pipelines/own-data.yaml --set data=../flights/labelled --set epochs=30 --workdir work/flights
+  dsops run pipelines/own-data.yaml --set data=../flights/labelled --set time_budget=3600 --workdir work/flights
 
 exit status: 0 ok, 1 a stage failed, 2 the pipeline file is wrong. `dsops stages` lists stage kinds."""
 
