@@ -137,8 +137,9 @@ def _visit(pipeline: Pipeline, stage: Stage, lock: dict, cache: HashCache, force
         [f"upstream {u} would run" for u in waiting] + \
         reasons_to_run(stage, lock["stages"].get(stage.name), fp, inputs, pipeline.workdir, cache)
     if not reasons:
-        log.info("%s: skip: unchanged", stage.name)
-        return StageResult(stage.name, stage.kind.kind, WOULD_SKIP if dry_run else SKIPPED, ["unchanged"])
+        why = ["unchanged", *_kept_aside(pipeline, stage, lock)]
+        log.info("%s: skip: %s", stage.name, "; ".join(why))
+        return StageResult(stage.name, stage.kind.kind, WOULD_SKIP if dry_run else SKIPPED, why)
     pending.add(stage.name)
     resume, why = _kept_partial(pipeline, stage, lock, fp, inputs, forced=stage.name in force, dry_run=dry_run)
     reasons += why
@@ -190,9 +191,24 @@ def _kept_partial(pipeline: Pipeline, stage: Stage, lock: dict, fp: dict, inputs
         changes = fingerprint_changes(attempt, fp, inputs)
     if changes:
         return None, [f"{head}; starts afresh: {'; '.join(changes)}"]
+    # stopped after its last checkpoint (train: in the final validation or plots): what is left is the finish
+    where = (f"finishes after its last {progress.unit}" if progress.done >= progress.total
+             else f"resumes at {progress.unit} {progress.done + 1}")
     if inputs is None:  # a dry run whose upstream stages would run first: their outputs decide
-        return progress, [f"{head}: resumes at {progress.unit} {progress.done + 1} if its inputs stay the same"]
-    return progress, [f"{head}: resumes at {progress.unit} {progress.done + 1}"]
+        return progress, [f"{head}: {where} if its inputs stay the same"]
+    return progress, [f"{head}: {where}"]
+
+
+def _kept_aside(pipeline: Pipeline, stage: Stage, lock: dict) -> list[str]:
+    """An unchanged stage whose lock still holds an interrupted attempt (one of other params, code or inputs, e.g.
+    params changed, Ctrl+C, then changed back): its kept outputs stay, since they may be hours of epochs, and the
+    reason says where they are and how to drop them."""
+    attempt = lock.get("interrupted", {}).get(stage.name)
+    if attempt is None:
+        return []
+    progress = f" after {Progress.from_dict(attempt['progress'])}" if attempt["progress"] else ""
+    return [f"an interrupted attempt{progress} with other params, code or inputs stays kept in "
+            f"{pipeline.staging_dir / stage.name} (resumed if they come back; --force {stage.name} drops it)"]
 
 
 def _attempt_state(attempt: dict, dry_run: bool) -> str:

@@ -124,3 +124,25 @@ def test_deleted_kept_outputs_start_afresh(steps_pipeline, monkeypatch):
     res = run(steps_pipeline)
     assert res.stages[0].summary == {"started_at": 0}
     assert "; starts afresh: its kept outputs in " in res.stages[0].reasons[-1]
+
+
+def test_stopped_after_the_last_checkpoint_finishes(steps_pipeline, monkeypatch):
+    interrupt_at(steps_pipeline, monkeypatch, 4)
+    res = run(steps_pipeline)
+    assert res.stages[0].reasons[-1] == "interrupted (Ctrl+C) after 4/4 steps: finishes after its last step"
+    assert res.ok and res.stages[0].summary == {"started_at": 4}
+
+
+def test_an_unchanged_stage_keeps_an_interrupted_attempt_of_other_params_and_says_so(steps_pipeline, monkeypatch):
+    assert run(steps_pipeline).ok
+    steps_pipeline.write_text(PIPELINE.replace("n: 4", "n: 5"))
+    interrupt_at(steps_pipeline, monkeypatch, 2)
+    steps_pipeline.write_text(PIPELINE)                     # changed back: the finished run is current
+    res = run(steps_pipeline)
+    staging = steps_pipeline.parent / "work" / ".staging" / "steps"
+    assert res.stages[0].status == "skipped" and res.stages[0].reasons == [
+        "unchanged", f"an interrupted attempt after 2/5 steps with other params, code or inputs stays kept in "
+                     f"{staging} (resumed if they come back; --force steps drops it)"]
+    assert (staging / "new" / "steps" / "steps" / "step1.txt").is_file()
+    steps_pipeline.write_text(PIPELINE.replace("n: 4", "n: 5"))
+    assert run(steps_pipeline).stages[0].summary == {"started_at": 2}
