@@ -305,6 +305,9 @@ class Trainer:
                 + (f" + {schedule.fmt_duration(e.val_s)} validation every {cfg.val_interval}" if e.val_images else "")
                 + f" = {schedule.fmt_duration(e.run_s(cfg.epochs))} (a timed fwd+bwd of {e.step_images} images: "
                   f"{e.step_s:.2f} s)")
+        if cfg.time_budget and e.run_s(cfg.epochs) > 1.1 * cfg.time_budget:  # the one epoch a run always takes
+            return line + (f"; one epoch is more than the time budget of {schedule.fmt_duration(cfg.time_budget)}: "
+                           f"give a larger --time-budget, or fewer images (--max-train-images) or a smaller --imgsz")
         if cfg.time_budget:
             return line + f"; fits the time budget of {schedule.fmt_duration(cfg.time_budget)}"
         return line + "; --time-budget SECONDS fits the run to a time instead"

@@ -62,11 +62,19 @@ def test_a_time_budget_run_fills_the_budget_recipe_and_says_what_it_will_take(sy
     est = sched["estimate"]
     assert est["step_images"] == 8 and est["steps_per_epoch"] == 2 and est["val_images"] == 4 and est["step_s"] > 0
     log = (run / "train.log").read_text()
-    assert "recipe budget: imgsz 320 (" in log and "fits the time budget of 6 s" in log
+    assert "recipe budget: imgsz 320 (" in log and "time budget of 6 s" in log  # fits, or one epoch is more
     planned = int(re.search(r"estimate: (\d+) epochs of 2 steps", log).group(1))
     assert planned == schedule.Estimate(est["step_s"], 8, 2, 4, 1).epochs_within(6)
     epochs = record["config"]["epochs"]  # re-fitted after each epoch to the time the epochs really took
     assert f"epoch {epochs}/{epochs}" in log and " eta " in log
+
+
+def test_a_budget_shorter_than_one_epoch_says_so(synth_manifest, tmp_path):
+    run = tmp_path / "run"
+    train(TrainConfig(**TINY, imgsz=64, time_budget=0.01), synth_manifest, run, progress=False)
+    log = (run / "train.log").read_text()
+    assert "estimate: 1 epochs of 2 steps" in log and "one epoch is more than the time budget of 0 s" in log
+    assert "fits the time budget" not in log and "epoch 1/1 " in log
 
 
 def test_without_a_budget_the_papers_recipe_fills_the_keys(synth_manifest, tmp_path):
