@@ -1,6 +1,7 @@
 # Your own annotated folder -> a board-ready INT8 model: ingest -> validate -> split -> curate -> train -> evaluate
 # -> export. The folder is anything `dsops ingest` reads: LabelImg VOC XML, YOLO txt + classes.txt, CreateML JSON,
-# an Ultralytics data.yaml layout; train/ val/ test/ subfolders are kept as the split (docs/guides/own-data.md).
+# an Ultralytics data.yaml layout (docs/guides/own-data.md). The split is made afresh so near duplicates never
+# straddle train and test; the report audits the folders' own train/ val/ test/ split (split param keep: true keeps it).
 #
 #   dsops run pipelines/own-data.yaml --set data=PATH/TO/FOLDER                       # outputs in ./work/own-data/
 #   dsops run pipelines/own-data.yaml --set data=PATH --set time_budget=3600          # an hour of training
@@ -25,7 +26,7 @@ stages:
   ingest:
     kind: ingest
     inputs:
-      data: ${data}          # train/ val/ test/ subfolders become one source each, their split kept
+      data: ${data}          # train/ val/ test/ subfolders become one source each, their split recorded
     params:                  # schemas/stage-ingest.schema.json
       name: ${name}
     outputs:
@@ -43,7 +44,7 @@ stages:
 
   split:
     kind: split
-    description: keeps a folder-given split; carves test and a group-aware val where there is none
+    description: test, val and train without near duplicates across them; the folders' own split is audited
     inputs:
       manifest: ingest.manifest
     params: {seed: 0}        # schemas/stage-split.schema.json: fractions, subsets, near-duplicate grouping
