@@ -1,7 +1,7 @@
 """Board-side detection on the RK3588S NPU with rknn-toolkit-lite2: ``RknnLiteBackend`` (dsops.inference), the
 same letterbox and post-processing as every other backend, as a small command.
 
-This runs on the board (aarch64 Linux, Python 3.8-3.12), not on the exporting host. It needs only numpy, OpenCV,
+This runs on the board (aarch64 Linux, Python 3.10-3.12), not on the exporting host. It needs only numpy, OpenCV,
 rknn-toolkit-lite2 (which brings librknnrt.so's Python binding), dsops' numpy-only inference package and its one
 image reader (dsops.core.image):
 

@@ -34,37 +34,3 @@ def split_manifest(tmp_path_factory) -> Path:
     path = root / "manifest.jsonl"
     Manifest("toy", ["a", "b", "c"], [Source("toy", str(root), "yolo")], samples).write(path)
     return path
-
-
-IMGSZ = 160  # boxes of 15-115 px at the network input
-
-
-@pytest.fixture(scope="session")
-def trained_run(tmp_path_factory) -> tuple[Path, Path, int]:
-    """(run folder, split manifest, imgsz): ADG-YOLO trained with `dsops.train` for 60 epochs (240 AdamW steps) at 160 px on 64 synthetic
-    frames with one class (32 train, 24 val, 8 test). Weak, but trained: its score maps are far from the prior, so
-    INT8 cosines mean something (a random-weights model gives meaningless ones)."""
-    from dsops.ingest import ClassMap, SourceSpec, ingest
-    from dsops.synth import CLASSES, SynthConfig, render_dataset
-    from dsops.train.config import TrainConfig
-    from dsops.train.trainer import train
-
-    root = tmp_path_factory.mktemp("export-e2e")
-    data = root / "synth64"
-    render_dataset(data, SynthConfig(num_images=64, camera=SynthConfig().camera.with_size(320, 240),
-                                     classes=(CLASSES[0],), max_objects=2, width_px=(30.0, 230.0),
-                                     background_fraction=0.05, seed=1), progress=False)
-    manifest, _ = ingest([SourceSpec(path=str(data / "annotations"), format="voc", subset="custom",
-                                     images=str(data / "images"))], name="synth64",
-                         class_map=ClassMap.from_dict({"classes": [CLASSES[0]]}), progress=False)
-    split = ["train"] * 32 + ["val"] * 24 + ["test"] * 8
-    samples = sorted(manifest.samples, key=lambda s: s.key)
-    path = root / "synth64.jsonl"
-    manifest.with_samples([s.replace(split=split[i]) for i, s in enumerate(samples)]).write(path)
-    # nbs = batch: an optimizer step every batch (the default nbs 64 would give 7 steps in this whole run)
-    # one thread: with other jobs on the cores, torch's thread pool oversubscribes them (40x slower here)
-    cfg = TrainConfig(model="adg-yolo", imgsz=IMGSZ, epochs=60, batch=8, nbs=8, optimizer="AdamW", lr0=0.002,
-                      mosaic=0.0, close_mosaic=0, warmup_epochs=1.0, workers=0, device="cpu", precision="fp32",
-                      plots=False, val_interval=1000, threads=1)
-    train(cfg, path, root / "run")
-    return root / "run", path, IMGSZ

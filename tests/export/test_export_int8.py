@@ -16,16 +16,6 @@ from dsops.export.config import CalibConfig
 pytestmark = pytest.mark.slow
 
 
-@pytest.fixture(scope="module")
-def exported(trained_run, rknn_py, tmp_path_factory):
-    run, manifest, imgsz = trained_run
-    out = tmp_path_factory.mktemp("export") / "exp"
-    # no --imgsz: the export takes the size the run trained at; the default gate (1 point, bootstrap)
-    rc = main(["export", "int8", str(run), "--manifest", str(manifest), "-o", str(out),
-               "--rknn-python", str(rknn_py), "--calib-seed", "7"])
-    return rc, out, manifest, imgsz
-
-
 def test_all_three_models_are_written_and_described(exported):
     rc, out, _, _ = exported
     assert rc == 0
