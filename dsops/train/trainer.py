@@ -389,7 +389,8 @@ class Trainer:
             self.log(f"warning: no {cfg.val_split!r} images: nothing is validated and best.pt is the last epoch's "
                      f"weights, not the best one's. `dsops split` carves a val split by default: split the manifest "
                      f"again, or set val_split")
-        metrics = {}
+        # a resume of a run whose epochs are all done trains nothing: its summary is the last checkpoint's metrics
+        metrics = dict(self.resume_ckpt.get("metrics") or {}) if self.resume_ckpt is not None else {}
         t_start = time.time() - self.elapsed  # a resumed run's budget counts the time its earlier part took
         t_here = time.time()
         epoch = self.start_epoch
@@ -534,9 +535,11 @@ class Trainer:
                 "scheduler": self.scheduler.state_dict(), "scaler": self.scaler.state_dict(),
                 "ema": self.ema.state_dict(), "rng": rng, "best_fitness": self.best_fitness, "elapsed": self.elapsed,
                 "metrics": jsonable(metrics), "run": self.record_summary()}
-        save_checkpoint(self.run_dir / "last.pt", ckpt)
+        # best.pt first: a resume starts from last.pt, so a kill between the two writes must not leave a best.pt
+        # older than the best_fitness last.pt carries (the resumed run would never write it again)
         if is_best:
             save_checkpoint(self.run_dir / "best.pt", ckpt)
+        save_checkpoint(self.run_dir / "last.pt", ckpt)
 
     def record_summary(self) -> dict:
         return {"manifest_sha256": self.manifest.content_hash(), "precision": self.precision,

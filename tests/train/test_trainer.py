@@ -111,6 +111,11 @@ def test_interrupted_run_resumes_to_identical_weights(synth_manifest, tmp_path, 
             assert torch.equal(t, b[key][name]), f"{key}.{name} differs after resume"
     assert _losses(tmp_path / "full") == _losses(tmp_path / "resumed")
 
+    # resuming a finished run trains nothing and reports the metrics its last epoch validated
+    again = train(cfg, synth_manifest, tmp_path / "resumed", resume=True, progress=False)
+    assert again["final"]["mAP50"] is not None and again["final"] == {
+        k: b["metrics"].get(k) for k in ("mAP50", "mAP50_95", "precision", "recall")}
+
 
 def test_resume_refuses_a_fresh_folder_and_a_used_one(synth_manifest, tmp_path):
     from dsops.core.errors import UsageError
