@@ -89,6 +89,10 @@ def run(args) -> int:
                                            max_targets=args.refine_max_targets), report_coasting=args.coast,
                        report_hidden=not args.no_hidden)
     backend = load_backend(args.model, args.imgsz)  # after every cheap check: loading a model takes seconds
+    unknown = sorted(set(cfg.widths) - set(backend.names)) if backend.names else []
+    if unknown:  # a typo, or the model of another dataset: its distances would silently never come
+        raise UsageError(f"--width names {', '.join(unknown)}, a class the model does not detect",
+                         file=str(args.model), fix=f"give the width of one of its classes: {', '.join(backend.names)}")
     src = open_source(args.source, fps=args.fps)
     frames = src.frames if args.max_frames is None else itertools.islice(src.frames, args.max_frames)
     total = src.count if args.max_frames is None else min(src.count or args.max_frames, args.max_frames)

@@ -303,3 +303,6 @@ def test_cli_detect_with_onnx(axial_clip, tiny_onnx, tmp_path, capsys):
     tracker.write_text("ekf: {q_accel: 3.0}\n")
     assert main(["detect", str(axial_clip / "images"), "--model", str(tiny_onnx), "--tracker", str(tracker)]) == 2
     assert "did you mean 'q_acc'" in capsys.readouterr().err
+    # a width for a class the model lacks (a typo, another dataset's model) is refused, naming the model's classes
+    assert main(["detect", str(axial_clip / "images"), "--model", str(tiny_onnx), "--width", "drone9=0.35"]) == 2
+    assert "--width names drone9, a class the model does not detect" in capsys.readouterr().err
