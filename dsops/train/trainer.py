@@ -367,6 +367,7 @@ class Trainer:
 
     def _fit(self) -> dict:
         cfg = self.cfg
+        self.started = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
         if self.dist.main:
             self.run_dir.mkdir(parents=True, exist_ok=True)
             self._write_record()
@@ -424,6 +425,8 @@ class Trainer:
                 self.log(f"{_epoch_line(row, cfg.epochs)}  eta {schedule.fmt_duration(eta)}")
             D.barrier(self.dist)
             epoch += 1
+        if self.dist.main and cfg.time_budget:
+            self._write_record()  # the budget moved cfg.epochs: run.json states the epochs the run trained
         if self.dist.main and cfg.plots:
             plots.plot_results(self.rows, self.run_dir / "results.png")
             plots.plot_labels(self.train_set.samples, self.names, self.run_dir / "labels.png")
@@ -574,7 +577,7 @@ class Trainer:
                           "cache_mb": round(self.cache_bytes / 2 ** 20, 1),
                           "deterministic": self.deterministic, "sync_bn": self.sync_bn},
             "seed": self.cfg.seed, "versions": package_versions(), "code": code_version(),
-            "started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+            "started": self.started,
             "resumed_from_epoch": self.start_epoch if self.resume_ckpt is not None else None,
             "weights_from": self.weights_from,
         }

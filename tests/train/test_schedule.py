@@ -1,6 +1,7 @@
 """Recipes: what fills the schedule keys a config leaves unset, and the estimate a run prints before epoch 1."""
 from __future__ import annotations
 
+import csv
 import json
 import re
 
@@ -67,6 +68,7 @@ def test_a_time_budget_run_fills_the_budget_recipe_and_says_what_it_will_take(sy
     assert planned == schedule.Estimate(est["step_s"], 8, 2, 4, 1).epochs_within(6)
     epochs = record["config"]["epochs"]  # re-fitted after each epoch to the time the epochs really took
     assert f"epoch {epochs}/{epochs}" in log and " eta " in log
+    assert len(list(csv.DictReader(open(run / "results.csv")))) == epochs
 
 
 def test_a_budget_shorter_than_one_epoch_says_so(synth_manifest, tmp_path):
@@ -75,6 +77,19 @@ def test_a_budget_shorter_than_one_epoch_says_so(synth_manifest, tmp_path):
     log = (run / "train.log").read_text()
     assert "estimate: 1 epochs of 2 steps" in log and "one epoch is more than the time budget of 0 s" in log
     assert "fits the time budget" not in log and "epoch 1/1 " in log
+
+
+def test_run_json_states_the_epochs_a_budget_refit_settled_on(synth_manifest, tmp_path, monkeypatch):
+    from dsops.train.trainer import Trainer
+
+    def slow_epochs(self, epoch, elapsed):   # as if the epochs took longer than timed: stop after the second
+        self.cfg.epochs = max(epoch + 1, 2)
+
+    monkeypatch.setattr(Trainer, "fit_epochs_to_budget", slow_epochs)
+    run = tmp_path / "run"
+    train(TrainConfig(**TINY, imgsz=64, time_budget=600), synth_manifest, run, progress=False)
+    assert json.loads((run / "run.json").read_text())["config"]["epochs"] == 2
+    assert len(list(csv.DictReader(open(run / "results.csv")))) == 2
 
 
 def test_without_a_budget_the_papers_recipe_fills_the_keys(synth_manifest, tmp_path):
