@@ -54,6 +54,7 @@ nav:
   - Benchmarks:
       - benchmarks/index.md
       - The quickstart: benchmarks/quickstart.md
+      - Your own folder: benchmarks/own-data.md
       - Training: benchmarks/train.md
       - One training step: benchmarks/train-kernels.md
       - INT8 recipes: benchmarks/int8.md

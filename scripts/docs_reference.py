@@ -476,10 +476,48 @@ def _ranging_file(path: Path, d: dict) -> str:
     return "\n".join(line for line in out if line != "")
 
 
+def _own_data_file(path: Path, d: dict) -> str:
+    out = [f"### {path.stem}\n", d["note"] + "\n",
+           f"- machine: {d['machine']}; date: {d['date']}; commit `{d['commit']}` (fresh clone)",
+           f"- results file: `benchmarks/results/{path.name}`\n", f"```console\n$ {d['command']}\n```\n"]
+    if d["kind"] == "dsops.benchmark.own_data_recipes":
+        out.append(table(["recipe", "command", "imgsz", "epochs", "estimate s", "wall s", "val mAP50", "test mAP50",
+                          "test mAP50-95"],
+                         [[r["recipe"], code(r["command"]), r["imgsz"], r["epochs"], fmt(r["estimate_s"], 0),
+                           r["wall_s"], fmt(r["val_mAP50"]), fmt(r["test"]["mAP50"]), fmt(r["test"]["mAP50_95"])]
+                          for r in d["runs"]], "llrrrrrrr"))
+        return "\n".join(out)
+    out.append(table(["step", "command", "exit", "wall s"],
+                     [[s["step"], code(s["command"]), s["exit"], s["wall_s"]] for s in d["steps"]], "llrr"))
+    t = d.get("train")
+    if t:
+        out.append(f"\nTraining: recipe {t['recipe']} ({', '.join(f'{k} {v}' for k, v in t['chosen'].items())}), "
+                   f"{t['epochs']} epochs at {t['imgsz']} px, {t['precision']}, {t['optimizer']}; the estimate before "
+                   f"epoch 1: {t['planned_epochs']} epochs in {fmt(t['estimate_s'], 0)} s; the command took "
+                   f"{t['command_wall_s']} s.\n")
+    e = d.get("evaluate")
+    if e:
+        out.append(f"`dsops eval`: {e['images']} {e['split']} images, mAP50 {fmt(e['mAP50'])}, mAP50-95 "
+                   f"{fmt(e['mAP50_95'])}, P {fmt(e['precision'])}, R {fmt(e['recall'])}.\n")
+    x = d.get("export")
+    if x:
+        out.append(f"`dsops export int8` at {x['imgsz']} px on {x['eval_images']} {x['eval_split']} images, gate "
+                   f"{'passed' if x['gate_passed'] else 'failed'}:\n")
+        out.append(table(["backend", "mAP50", "mAP50-95", "ΔmAP50", "95 % interval", "size MB"],
+                         [[b["backend"], fmt(b["mAP50"], 2), fmt(b["mAP50_95"], 2),
+                           f"{b['d_mAP50']:+.2f}" if b["d_mAP50"] is not None else "–",
+                           f"{b['d_mAP50_ci'][0]:+.2f} .. {b['d_mAP50_ci'][1]:+.2f}" if b["d_mAP50_ci"] else "–",
+                           fmt(b["size_mb"], 2)] for b in x["backends"]], "lrrrrr"))
+    return "\n".join(out)
+
+
 BENCHMARKS = {
     # page -> (title, intro, file glob, renderer)
     "quickstart": ("The quickstart", "End-to-end runs of `pipelines/quickstart.yaml` from a fresh clone.",
                    "quickstart-*.json", _quickstart_file),
+    "own-data": ("Your own folder", "`benchmarks/own_data.py`: an annotated folder through the four commands of "
+                 "[Your own LabelImg folder](../guides/own-data.md), each given nothing but a time budget; and the "
+                 "budget recipe against the paper's at the same time.", "own-data-*.json", _own_data_file),
     "train": ("Training speed and accuracy",
               "`benchmarks/train.py`: dsops' trainer (one row per precision and variant) against Ultralytics on the "
               "same DroneNet images and schedule; val mAP of every row scored by dsops' evaluator. Newest first.",
