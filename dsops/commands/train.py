@@ -66,7 +66,8 @@ def add_arguments(p) -> None:
                         "faulting it in again; system: leave malloc as it is")
     p.add_argument("--compile", action="store_true", default=None,
                    help="torch.compile the train step: ~20%% faster in bf16 on an Intel AMX CPU after a compile of "
-                        "minutes; slower on the AMD EPYC Zen 5 measured (fp32 and bf16), level on Zen 3 (README)")
+                        "minutes; slower on the AMD EPYC Zen 5 measured (fp32 and bf16), level on Zen 3 "
+                        "(benchmarks/results/train-compile-*.json)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars (one line per epoch)")
     add_json_flag(p)
 

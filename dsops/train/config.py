@@ -72,7 +72,8 @@ class TrainConfig:
     dist_timeout: float = 3600.0       # DDP: seconds any collective may wait (others wait while rank 0 validates)
     allocator: str = "auto"            # "auto": on the CPU, glibc malloc keeps freed memory for the next step (no
                                        # page faults re-fetching it); "system": malloc as the process has it
-    compile: bool = False              # torch.compile the train step: ~20 % faster in bf16 on AMX only (README)
+    compile: bool = False              # torch.compile the train step: ~20 % faster in bf16 on AMX only (not kept
+                                       # in a results file; Zen 5: benchmarks/results/train-compile-*.json)
     # validation
     val_interval: int = 1              # validate every N epochs (always after the last)
     val_conf: float = 0.001

@@ -16,7 +16,7 @@ from dsops.train.schedule import PAPER
 
 # optimizer: auto. Below this many optimizer steps AdamW, above it SGD (Ultralytics' rule and threshold). Measured
 # (benchmarks/train.py, DroneNet 400 / 100 images, imgsz 320, 10 epochs = 70 steps, 2-core AMD EPYC, fp32): SGD at
-# lr 0.01 reached val mAP50 0.285, AdamW at the fitted lr 0.541 (README, "optimizer: auto"); over three seeds on an
+# lr 0.01 reached val mAP50 0.285, AdamW at the fitted lr 0.541 (a run no results file keeps); over three seeds on an
 # AMD EPYC Zen 5 (bf16) AdamW led at 70, 140 and 210 steps in every seed (mean mAP50 0.555 / 0.837 / 0.887 against
 # SGD's 0.201 / 0.772 / 0.861), and at 700 steps in one seed (0.978 against 0.956); at 1400 steps the two were level
 # (0.966 against 0.969). The paper's 500 epochs over 2363 images (18500 steps at nbs 64) stay on SGD, so the default

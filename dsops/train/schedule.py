@@ -35,8 +35,9 @@ IMGSZ_CHOICES = (320, 384, 448, 512, 576, 640)
 # stride-8 cells still find a drone of ~12 px; below that it is a blob of a few cells, whatever the schedule.
 SMALL_BOX_QUANTILE = 0.1
 MIN_BOX_PX = 12.0
-# A measured fwd + bwd is most of a step: loss, assigner, optimizer, EMA and the loader add ~15 % (2-core AMD EPYC
-# Zen 5 in fp32: 331 of 370 ms a batch of 16; README "where a step goes").
+# A measured fwd + bwd is most of a step: loss, assigner, optimizer, EMA and the loader add the rest. Against whole
+# runs (benchmarks/results/own-data-*.json, 2-core AMD EPYC Zen 3, fp32): 524 s estimated for 3 epochs that took
+# 492 s; with one thread each, two runs at once: 254 s an epoch estimated, 241-298 s taken.
 STEP_OVERHEAD = 1.15
 VAL_SHARE = 0.5     # validating an image (forward, NMS, matching) against training on it (forward + backward)
 ESTIMATE_STEPS = 2  # timed steps after one untimed (oneDNN builds its primitives in the first)

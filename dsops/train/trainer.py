@@ -77,7 +77,8 @@ def resolve_sync_bn(sync_bn: bool | None, local_batch: int, world: int) -> tuple
 def resolve_workers(workers: int | None, device: torch.device) -> tuple[int, str | None]:
     """-> (loader worker processes, a log line or None). None (auto): none on the CPU, where torch's threads already
     take every core, so a worker's image work only preempts them (2-core AMD EPYC, DroneNet 400 images at 320 px:
-    cached 16.8 img/s with none against 14.0 with 2; README); CUDA_WORKERS on a GPU, whose host cores are free."""
+    cached 16.8 img/s with none against 14.0 with 2; benchmarks/results/train-workers-amd-epyc.json); CUDA_WORKERS on
+    a GPU, whose host cores are free."""
     if workers is not None:
         return workers, None
     if device.type == "cpu":
@@ -89,7 +90,8 @@ def resolve_cache(cache: bool | None, need: int, copies: int, available: int | N
     """-> (keep the decoded training images in RAM, a log line or None). None (auto): on when ``copies`` of the
     ``need`` bytes fit in CACHE_RAM_SHARE of the ``available`` memory. The cache holds exactly what decoding gives,
     so either way the run computes the same numbers; it only saves the decode of every image each epoch (on 2 CPU
-    cores, DroneNet at 320 px: 209 -> 65 ms of loader work per batch of 16; training 14.2 -> 16.8 img/s; README)."""
+    cores, DroneNet at 320 px: 209 -> 65 ms of loader work per batch of 16; training 14.2 -> 16.8 img/s;
+    benchmarks/results/train-workers-amd-epyc.json)."""
     size = f"{need / 2 ** 20:.0f} MB of resized images" + (f" x {copies} copies" if copies > 1 else "")
     if cache is not None:
         if cache and available is not None and need * copies > available:
