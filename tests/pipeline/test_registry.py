@@ -6,6 +6,7 @@ from pathlib import Path
 
 import jsonschema
 import pytest
+import yaml
 
 from dsops.core.schema import load_schema
 from dsops.pipeline.hashing import code_versions
@@ -39,5 +40,10 @@ def test_every_shipped_pipeline_loads(path, tmp_path):
 
     if "drone-net" in path.read_text() and not (path.parent / "../../shared/datasets/drone-net").is_dir():
         pytest.skip("DroneNet is not at ../shared/datasets/drone-net")
-    pipeline = load_pipeline(path, workdir=tmp_path)
-    assert pipeline.stages and not any(tmp_path.iterdir())
+    # a param without a default (own-data's folder) is what a user passes with --set: give it one
+    declared = yaml.safe_load(path.read_text()).get("params") or {}
+    given = {name: str(tmp_path / name) for name, d in declared.items() if "default" not in (d or {})}
+    for value in given.values():
+        Path(value).mkdir()
+    pipeline = load_pipeline(path, workdir=tmp_path / "work", params=given)
+    assert pipeline.stages and not (tmp_path / "work").exists()
