@@ -16,6 +16,12 @@ SPLITS = ("train", "val", "test")
 HEADS = ("rknn", "decoded")  # the exported detection heads: nine raw maps for the NPU, or decoded boxes + scores
 
 
+def default_eval_split(splits) -> str:
+    """The split a model is scored on when none is named: test, else val where the manifest has no test (an
+    Ultralytics train/ + val/ layout). ``splits``: the splits the manifest's samples have."""
+    return "test" if "test" in splits or "val" not in splits else "val"
+
+
 @dataclass(frozen=True)
 class Box:
     cls: int

@@ -11,6 +11,7 @@ import torch
 from dsops.core.errors import UsageError
 from dsops.core.io import atomic_open, atomic_write_json, atomic_write_text
 from dsops.core.manifest import Manifest
+from dsops.core.types import default_eval_split
 from dsops.evaluate.metrics import evaluate
 from dsops.evaluate.report import markdown
 from dsops.inference import TorchBackend, predict, resolve_weights
@@ -57,7 +58,7 @@ def evaluate_weights(target: str | os.PathLike, *, manifest: str | os.PathLike |
         raise UsageError(f"manifest classes {m.classes} differ from the model's {meta['names']}",
                          file=str(manifest_path), fix="evaluate on a manifest with the training classes")
     if split is None:
-        split = "test" if m.select(split="test") or not m.select(split="val") else "val"
+        split = default_eval_split({s.split for s in m.samples})
     samples = m.select(split=split, subset=subset)
     if not samples:
         raise UsageError(f"manifest has no samples in split {split!r}", file=str(manifest_path),

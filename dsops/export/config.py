@@ -5,6 +5,7 @@ import copy
 from dataclasses import asdict, dataclass, field, fields, replace
 
 from dsops.core.errors import UsageError
+from dsops.core.types import default_eval_split
 
 CALIB_STRATEGIES = ("random", "stratified")
 ORT_CALIBRATION = ("minmax", "percentile", "entropy")
@@ -127,7 +128,7 @@ def resolve_for(cfg: ExportConfig, train_config: dict | None, splits: set) -> tu
                                             "the checkpoint records no training size; the paper's"))
     eval_split = cfg.eval_split
     if eval_split is None:
-        eval_split = "test" if "test" in splits or "val" not in splits else "val"
+        eval_split = default_eval_split(splits)
         if eval_split == "val":
             notes.append("the manifest has no test split: evaluating on val, without its calibration images "
                          "(a held-out test split gives the fairer figure)")
